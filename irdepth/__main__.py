@@ -1,0 +1,5 @@
+import sys
+
+from irdepth.cli import main
+
+sys.exit(main())
