@@ -134,7 +134,10 @@ class Camera:
             import cv2
 
             crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
-            n = cv2.undistortPointsIter(flat[:, None, :], self.K, self.dist, None, None, crit)
+            if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4.x
+                n = cv2.undistortPointsIter(flat[:, None, :], self.K, self.dist, None, None, crit)
+            else:  # OpenCV 5 folded the iterative variant into undistortPoints(criteria=...)
+                n = cv2.undistortPoints(flat[:, None, :], self.K, self.dist, None, None, None, crit)
             xy = n.reshape(-1, 2)
         else:
             xy = np.stack([(flat[:, 0] - self.cx_px) / self.fx_px,

@@ -100,6 +100,8 @@ class IRFrame:
     depth_m: np.ndarray    # (H, W) float64, 0 = no surface
     mask: np.ndarray       # (H, W) bool, moving foreground
     beta: float            # laser plane at mid-exposure
+    laser_lit: np.ndarray  # (H, W) bool, lit by the laser band during the exposure (not shadowed)
+    stripe_lit: np.ndarray  # (H, W) bool, sees the stripe light (not in its shadow)
 
 
 @dataclass
@@ -107,6 +109,7 @@ class VISFrame:
     rgb: np.ndarray        # (H, W, 3) uint8
     depth_m: np.ndarray    # (H, W) float64 z in VIS coordinates, 0 = none
     mask: np.ndarray       # (H, W) bool
+    lit: np.ndarray        # (H, W) bool, sees the visible lamp
 
 
 class Renderer:
@@ -266,6 +269,7 @@ class Renderer:
         idx = np.flatnonzero(lit)
         vis_s[idx] = ~self.occluded(t_s, P[idx], N[idx], S)
         signal = p.ambient_ir_dn + p.stripe_ir_dn * T * cosS * (2.5 / dS) ** 2 * vis_s
+        laser_lit = np.zeros(H * W, bool)
 
         # Laser: integrate the swept plane over the exposure, only near the band.
         if laser:
@@ -281,6 +285,7 @@ class Renderer:
                 cosM = np.clip(np.einsum("ij,ij->i", N[near], LM) / dM, 0.0, None)
                 vis_m = ~self.occluded(t_s, P[near], N[near], M)
                 signal[near] += p.laser_ir_dn * E * cosM * (2.5 / dM) * vis_m
+                laser_lit[sel[near]] = vis_m & (E * cosM > 0.25)
         img = np.zeros(H * W)
         img[sel] = rho * signal
         img = img.reshape(H, W)
@@ -299,7 +304,10 @@ class Renderer:
         depth[sel] = P[:, 2]
         mask = np.zeros(H * W, bool)
         mask[sel] = self.face_fg[h.face[sel]]
-        return IRFrame(image=out, depth_m=depth.reshape(H, W), mask=mask.reshape(H, W), beta=self.beta_at(t_s))
+        stripe_lit = np.zeros(H * W, bool)
+        stripe_lit[sel] = vis_s
+        return IRFrame(image=out, depth_m=depth.reshape(H, W), mask=mask.reshape(H, W), beta=self.beta_at(t_s),
+                       laser_lit=laser_lit.reshape(H, W), stripe_lit=stripe_lit.reshape(H, W))
 
     # -- VIS -----------------------------------------------------------------------------------
     def render_vis(self, t_s: float, rng: np.random.Generator) -> VISFrame:
@@ -326,7 +334,9 @@ class Renderer:
         depth[sel] = h.t[sel]  # unit-z rays in VIS coordinates: the parameter is z_vis
         mask = np.zeros(H * W, bool)
         mask[sel] = self.face_fg[h.face[sel]]
-        return VISFrame(rgb=rgb, depth_m=depth.reshape(H, W), mask=mask.reshape(H, W))
+        lit = np.zeros(H * W, bool)
+        lit[sel] = vis_l
+        return VISFrame(rgb=rgb, depth_m=depth.reshape(H, W), mask=mask.reshape(H, W), lit=lit.reshape(H, W))
 
     # -- truth ---------------------------------------------------------------------------------
     def vplanes(self) -> list[tuple[int, int, float]]:

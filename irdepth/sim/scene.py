@@ -262,9 +262,9 @@ def _person(rng, motion: str, start_x_m: float, depth_m: float, direction: float
     mats = []
     for nm in names:
         n = nm.lower()
-        if any(k in n for k in ("head", "neck", "wrist", "hand")):
+        if any(k in n for k in ("head", "neck", "wrist", "hand", "forearm")):
             mats.append(SKIN)
-        elif any(k in n for k in ("hip", "knee", "ankle", "foot", "leg", "thigh", "shin")):
+        elif any(k in n for k in ("pelvis", "hip", "knee", "ankle", "foot", "leg", "thigh", "shin")):
             mats.append(TROUSERS)
         else:
             mats.append(SHIRT)

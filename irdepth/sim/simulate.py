@@ -14,12 +14,24 @@ import json
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from irdepth.recording import RecordingWriter
 from irdepth.rig import Rig, default_rig
 from irdepth.sim.render import Renderer, SimParams
 from irdepth.sim.scene import build_scene
+
+
+def _png(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def _mask_png(mask: np.ndarray) -> bytes:
+    return _png(np.where(mask, 255, 0).astype(np.uint8))
 
 
 def _rng(seed: int, kind: int, i: int) -> np.random.Generator:
@@ -77,7 +89,9 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
 
         bar = tqdm(total=n_ir, unit="IR frame", desc=f"simulate {scene}")
     with RecordingWriter(out, rig, overwrite=overwrite) as w:
-        # Background: the empty scene, laser at several sweep positions.
+        # Background: the empty scene, laser at several sweep positions. Which VIS pixels the
+        # lamp lights in the empty scene tells the subject's cast shadow apart from static ones.
+        bg_lit = background.render_vis(0.0, _rng(seed, 3, 10**6)).lit
         for j in range(n_background):
             tb = (j + 0.5) / max(n_background, 1) / params.sweep_hz
             f = background.render_ir(tb, _rng(seed, 2, j))
@@ -90,11 +104,15 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
             betas.append((i, f.beta))
             submit(w.write_ir, i, f.image)
             submit(w.write_gt_ir, i, f.depth_m, f.mask)
+            submit(w.write_extra, f"gt/ir_laser/{i:06d}.png", _mask_png(f.laser_lit))
+            submit(w.write_extra, f"gt/ir_stripe_lit/{i:06d}.png", _mask_png(f.stripe_lit))
             k = rig.timing.vis_frame_of_ir(i)
             if k is not None:
                 v = renderer.render_vis(t, _rng(seed, 1, i))
                 submit(w.write_vis, k, v.rgb)
                 submit(w.write_gt_vis, k, v.depth_m, v.mask)
+                shadow = bg_lit & ~v.lit & ~v.mask & (v.depth_m > 0)
+                submit(w.write_extra, f"gt/vis_shadow/{k:06d}.png", _mask_png(shadow))
             if bar is not None:
                 bar.update(1)
         for fut in pending:

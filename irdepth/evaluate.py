@@ -1,0 +1,257 @@
+"""Metrics against ground truth, in one place, so that tests, benchmarks and reports agree.
+
+Two kinds of functions live here, all pure on arrays:
+
+* **Truth features** — where the laser line and the stripe edges really are in an IR frame,
+  derived from the true depth (``gt/ir_depth``), the true planes (``gt/hplane.csv``,
+  ``gt/vplanes.csv``) and the simulator's light masks (``gt/ir_laser``, ``gt/ir_stripe_lit``).
+* **Metrics** — each stage's figures, defined once:
+
+  ===========================  =================================================================
+  ``hline_metrics``            recall of true laser columns within ``tol_px``; false found columns
+  ``vline_metrics``            recall of true stripe-edge pixels within ``tol_px``; sub-pixel error
+  ``line_depth_metrics``       identified fraction, gross errors, median relative depth error
+  ``dense_metrics``            coverage, spill, median and 90th-percentile |z − z_true|
+  ``mask_metrics``             IoU, recall, precision of a silhouette
+  ===========================  =================================================================
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# ----------------------------------------------------------------------------------------------
+# Truth features
+# ----------------------------------------------------------------------------------------------
+
+
+def true_hline_rows(depth_m: np.ndarray, rays: np.ndarray, my_m: float, beta: float,
+                    laser_lit: np.ndarray | None = None) -> np.ndarray:
+    """Sub-pixel row per column where the laser plane y − My = β·z meets the visible surface.
+
+    Parameters
+    ----------
+    depth_m : ndarray (H, W)
+        True depth z, 0 where there is no surface.
+    rays : ndarray (H, W, 2)
+        Ray directions (vx/vz, vy/vz) of the pixel centres (``Camera.ray_grid()``).
+    my_m, beta : float
+        The mirror axis' My and the frame's plane tilt β at mid-exposure.
+    laser_lit : ndarray (H, W) of bool, optional
+        Pixels the laser really lights (not in its shadow); a crossing counts only next to one.
+
+    Returns
+    -------
+    ndarray (W,) float64
+        Row of the crossing (linear interpolation between pixel centres), NaN where none.
+    """
+    z = np.asarray(depth_m, dtype=np.float64)
+    ok = z > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(ok, rays[..., 1] - my_m / np.where(ok, z, 1.0) - beta, np.nan)
+    a, b = f[:-1], f[1:]
+    cont = ok[:-1] & ok[1:] & (np.abs(z[:-1] - z[1:]) < 0.05 * z[:-1])
+    cross = cont & (np.sign(a) != np.sign(b)) & np.isfinite(a) & np.isfinite(b)
+    if laser_lit is not None:
+        lit = np.asarray(laser_lit, bool)
+        cross &= lit[:-1] | lit[1:]
+    H, W = z.shape
+    out = np.full(W, np.nan)
+    rows, cols = np.nonzero(cross)
+    if len(rows):
+        first = np.unique(cols, return_index=True)
+        c, k = first
+        r = rows[k]
+        fa, fb = a[r, c], b[r, c]
+        out[c] = r + fa / (fa - fb)
+    return out
+
+
+def true_vedges(depth_m: np.ndarray, rays: np.ndarray, sx_m: float, alphas: np.ndarray,
+                polarities: np.ndarray, stripe_lit: np.ndarray | None = None,
+                mask: np.ndarray | None = None):
+    """Every pixel row crossing of a true stripe-edge plane, with sub-pixel column.
+
+    Each plane x = Sx − α·z (Eq. 3) crosses a row where the per-pixel α(u) = Sx/z − vx/vz
+    (Eq. 4) passes the plane's α between two neighbouring pixels on one continuous lit surface.
+
+    Returns
+    -------
+    rows : ndarray (N,) int
+    cols_px : ndarray (N,) float64
+        Sub-pixel column of the crossing.
+    alpha : ndarray (N,) float64
+        α of the plane crossed.
+    polarity : ndarray (N,) int8
+    on_mask : ndarray (N,) bool
+        Whether the crossing lies on ``mask`` (e.g. the true foreground), all True if no mask.
+    """
+    z = np.asarray(depth_m, dtype=np.float64)
+    ok = z > 0
+    if stripe_lit is not None:
+        ok &= np.asarray(stripe_lit, bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(ok, sx_m / np.where(ok, z, 1.0) - rays[..., 0], np.nan)
+    order = np.argsort(alphas)
+    al = np.asarray(alphas, dtype=np.float64)[order]
+    pol = np.asarray(polarities, dtype=np.int8)[order]
+    spacing = np.min(np.diff(al)) if len(al) > 1 else 1.0
+    a0, a1 = a[:, :-1], a[:, 1:]
+    good = np.isfinite(a0) & np.isfinite(a1) & (np.abs(a0 - a1) < 0.5 * spacing)
+    lo, hi = np.minimum(a0, a1), np.maximum(a0, a1)
+    # index of the first plane >= lo and of the first plane >= hi: one plane between them
+    i_lo = np.searchsorted(al, lo)
+    i_hi = np.searchsorted(al, hi)
+    one = good & (i_hi - i_lo == 1)
+    r, c = np.nonzero(one)
+    k = i_lo[r, c]
+    av, bv = a0[r, c], a1[r, c]
+    col = c + (av - al[k]) / (av - bv)
+    on = np.ones(len(r), bool)
+    if mask is not None:
+        m = np.asarray(mask, bool)
+        on = m[r, c] & m[r, np.minimum(c + 1, m.shape[1] - 1)]
+    return r.astype(np.int64), col, al[k], pol[k], on
+
+
+# ----------------------------------------------------------------------------------------------
+# Metrics
+# ----------------------------------------------------------------------------------------------
+
+
+def hline_metrics(found_rows: np.ndarray, true_rows: np.ndarray, *, tol_px: float = 1.0) -> dict:
+    """H-line figures of one frame (or of concatenated frames).
+
+    Returns
+    -------
+    dict
+        ``recall``: fraction of columns with a true line where a centre was found within tol_px;
+        ``false_fraction``: fraction of found columns with no true line within tol_px;
+        ``median_error_px``: median |found − true| over matched columns; plus the counts.
+    """
+    f = np.asarray(found_rows, np.float64)
+    t = np.asarray(true_rows, np.float64)
+    has_t, has_f = np.isfinite(t), np.isfinite(f)
+    both = has_t & has_f
+    err = np.abs(f - t)
+    hit = both & (err <= tol_px)
+    n_t, n_f = int(has_t.sum()), int(has_f.sum())
+    return dict(
+        recall=float(hit.sum() / n_t) if n_t else float("nan"),
+        false_fraction=float((has_f & ~hit).sum() / n_f) if n_f else 0.0,
+        median_error_px=float(np.median(err[hit])) if hit.any() else float("nan"),
+        n_true=n_t, n_found=n_f, n_hit=int(hit.sum()))
+
+
+def match_row_points(rows_a, cols_a, rows_b, cols_b, tol_px: float):
+    """For each point a, the nearest point b in the same row (|Δcol|, index); inf/-1 if none."""
+    rows_a = np.asarray(rows_a, np.int64)
+    rows_b = np.asarray(rows_b, np.int64)
+    cols_a = np.asarray(cols_a, np.float64)
+    cols_b = np.asarray(cols_b, np.float64)
+    dist = np.full(len(rows_a), np.inf)
+    idx = np.full(len(rows_a), -1, np.int64)
+    if len(rows_b) == 0 or len(rows_a) == 0:
+        return dist, idx
+    # Sort b by (row, col) and search within each row.
+    key_b = rows_b.astype(np.float64) * 1e5 + cols_b
+    order = np.argsort(key_b)
+    kb = key_b[order]
+    ka = rows_a.astype(np.float64) * 1e5 + cols_a
+    pos = np.searchsorted(kb, ka)
+    for off in (-1, 0):
+        j = np.clip(pos + off, 0, len(kb) - 1)
+        d = np.abs(kb[j] - ka)
+        same_row = rows_b[order[j]] == rows_a
+        d = np.where(same_row, d, np.inf)
+        better = d < dist
+        dist[better] = d[better]
+        idx[better] = order[j][better]
+    return dist, idx
+
+
+def vline_metrics(found_rows, found_cols, found_pol, true_rows, true_cols, true_pol, *,
+                  tol_px: float = 0.5) -> dict:
+    """Recall of true stripe-edge pixels by detected V-line pixels of the same polarity.
+
+    Returns ``recall`` (fraction of true edge pixels with a found pixel of the same polarity in
+    the same row within tol_px), ``median_error_px`` (over matched pixels) and counts.
+    """
+    fr = np.asarray(found_rows); fc = np.asarray(found_cols, np.float64); fp = np.asarray(found_pol)
+    tr = np.asarray(true_rows); tc = np.asarray(true_cols, np.float64); tp = np.asarray(true_pol)
+    dist = np.full(len(tr), np.inf)
+    for p in (-1, 1):
+        a, b = tp == p, fp == p
+        d, _ = match_row_points(tr[a], tc[a], fr[b], fc[b], tol_px)
+        dist[a] = d
+    hit = dist <= tol_px
+    return dict(recall=float(hit.mean()) if len(tr) else float("nan"),
+                median_error_px=float(np.median(dist[hit])) if hit.any() else float("nan"),
+                n_true=int(len(tr)), n_hit=int(hit.sum()))
+
+
+def line_depth_metrics(depth_m: np.ndarray, true_depth_m: np.ndarray, identified: np.ndarray, *,
+                       gross_m: float = 0.05) -> dict:
+    """Figures of depth on line pixels.
+
+    Parameters
+    ----------
+    depth_m : ndarray (N,)
+        Estimated depth of every line pixel (NaN or 0 where the line is unidentified).
+    true_depth_m : ndarray (N,)
+        True depth at those pixels (0 = no surface).
+    identified : ndarray (N,) bool
+        Which pixels have an identified plane.
+
+    Returns
+    -------
+    dict
+        ``identified_fraction`` (of the line pixels given), ``gross_fraction`` (identified pixels
+        with |z − z_true| > gross_m), ``median_rel_error`` (median |z − z_true| / z_true on
+        identified pixels), ``median_abs_error_m``, counts.
+    """
+    z = np.asarray(depth_m, np.float64)
+    zt = np.asarray(true_depth_m, np.float64)
+    idf = np.asarray(identified, bool) & np.isfinite(z) & (z > 0)
+    valid = zt > 0
+    n = int(valid.sum())
+    sel = idf & valid
+    err = np.abs(z[sel] - zt[sel])
+    return dict(
+        identified_fraction=float(sel.sum() / n) if n else float("nan"),
+        gross_fraction=float((err > gross_m).mean()) if len(err) else float("nan"),
+        median_rel_error=float(np.median(err / zt[sel])) if len(err) else float("nan"),
+        median_abs_error_m=float(np.median(err)) if len(err) else float("nan"),
+        n_pixels=n, n_identified=int(sel.sum()))
+
+
+def dense_metrics(depth_m: np.ndarray, true_depth_m: np.ndarray, true_mask: np.ndarray) -> dict:
+    """Figures of a dense depth map against the truth (one frame or stacked frames).
+
+    ``coverage``: fraction of the true foreground with depth; ``spill``: fraction of depth pixels
+    outside the true foreground; ``median_abs_error_m`` and ``p90_abs_error_m`` of |z − z_true| on
+    the true foreground pixels that have depth.
+    """
+    z = np.asarray(depth_m, np.float64)
+    zt = np.asarray(true_depth_m, np.float64)
+    m = np.asarray(true_mask, bool) & (zt > 0)
+    has = np.isfinite(z) & (z > 0)
+    n_fg, n_has = int(m.sum()), int(has.sum())
+    sel = m & has
+    err = np.abs(z[sel] - zt[sel])
+    return dict(
+        coverage=float(sel.sum() / n_fg) if n_fg else float("nan"),
+        spill=float((has & ~m).sum() / n_has) if n_has else 0.0,
+        median_abs_error_m=float(np.median(err)) if len(err) else float("nan"),
+        p90_abs_error_m=float(np.percentile(err, 90)) if len(err) else float("nan"),
+        n_foreground=n_fg, n_depth=n_has)
+
+
+def mask_metrics(mask: np.ndarray, true_mask: np.ndarray) -> dict:
+    """IoU, recall and precision of a boolean mask against the truth."""
+    a = np.asarray(mask, bool)
+    b = np.asarray(true_mask, bool)
+    inter = int((a & b).sum())
+    union = int((a | b).sum())
+    return dict(iou=inter / union if union else 1.0,
+                recall=inter / int(b.sum()) if b.any() else 1.0,
+                precision=inter / int(a.sum()) if a.any() else 1.0)
