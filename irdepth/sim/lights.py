@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 
@@ -52,19 +53,6 @@ class StripeScreen:
     def _alpha0(self) -> float:
         return -self.phase_m / self.screen_distance_m
 
-    def _open_integral(self, a: np.ndarray) -> np.ndarray:
-        """∫ open(α') dα' from α0 to a: the open indicator's cumulative integral (in α units).
-
-        Open intervals are [α0 + k·P, α0 + k·P + duty·P]; so the integral is
-        k·duty·P + clip(r, 0, duty·P) with k, r the period index and remainder of a − α0.
-        """
-        P = self.alpha_period
-        w = self.duty * P
-        x = a - self._alpha0()
-        k = np.floor(x / P)
-        r = x - k * P
-        return k * w + np.minimum(r, w)
-
     def transmission(self, alpha: np.ndarray, depth_m: np.ndarray) -> np.ndarray:
         """Fraction of the bulb seen through the screen from points with the given α and depth.
 
@@ -79,13 +67,12 @@ class StripeScreen:
         -------
         ndarray of float64, in [dark_level, 1]
         """
-        z = np.maximum(np.asarray(depth_m, dtype=np.float64), self.screen_distance_m * 1.01)
-        # Half-width, in α, of the screen interval through which the point sees the bulb.
-        h = self.bulb_radius_m * (1.0 - self.screen_distance_m / z) / self.screen_distance_m
-        h = np.maximum(h, 1e-9)
         a = np.asarray(alpha, dtype=np.float64)
-        frac = (self._open_integral(a + h) - self._open_integral(a - h)) / (2.0 * h)
-        return self.dark_level + (1.0 - self.dark_level) * np.clip(frac, 0.0, 1.0)
+        z = np.broadcast_to(np.asarray(depth_m, dtype=np.float64), a.shape)
+        out = _transmission_kernel(a.ravel(), np.ascontiguousarray(z).ravel(), self.screen_distance_m,
+                                   self.bulb_radius_m, self.alpha_period, self.duty * self.alpha_period,
+                                   self._alpha0(), self.dark_level)
+        return out.reshape(a.shape)
 
     def edges(self, alpha_min: float, alpha_max: float) -> list[tuple[int, int, float]]:
         """Every stripe-edge plane with α in [alpha_min, alpha_max], as (edge, polarity, α).
@@ -108,6 +95,28 @@ class StripeScreen:
             if alpha_min <= hi <= alpha_max:
                 out.append((2 * k + 1, +1, float(hi)))
         return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _open_integral(a, P, w, a0):
+    """∫ open(α') dα' from α0 to a. Open intervals are [α0 + k·P, α0 + k·P + w], so the integral
+    is k·w + min(r, w) with k, r the period index and remainder of a − α0."""
+    x = a - a0
+    k = np.floor(x / P)
+    r = x - k * P
+    return k * w + min(r, w)
+
+
+@numba.njit(cache=True, nogil=True)
+def _transmission_kernel(alpha, z, D, bulb, P, w, a0, dark):
+    out = np.empty(alpha.shape[0])
+    for i in range(alpha.shape[0]):
+        zi = max(z[i], D * 1.01)
+        # Half-width, in α, of the screen interval through which the point sees the bulb.
+        h = max(bulb * (1.0 - D / zi) / D, 1e-9)
+        frac = (_open_integral(alpha[i] + h, P, w, a0) - _open_integral(alpha[i] - h, P, w, a0)) / (2.0 * h)
+        out[i] = dark + (1.0 - dark) * min(max(frac, 0.0), 1.0)
+    return out
 
 
 @dataclass(frozen=True)

@@ -158,6 +158,7 @@ class Renderer:
                           else np.zeros((0, 3)))
         self._static_vn = _vertex_normals(self._static_v, self.faces[:self._n_static_f])
         self._cache_t = None
+        self._f32: dict = {}
 
         fx = ir.fx_px
         D = params.screen_distance_m
@@ -205,8 +206,8 @@ class Renderer:
         if n < 20000:
             return sc.run(origins, dirs, **kw)
         h = n // 2
-        a = _POOL.submit(sc.run, origins[:h].copy(), dirs[:h].copy(), **_split(kw, 0, h))
-        b = sc.run(origins[h:].copy(), dirs[h:].copy(), **_split(kw, h, n))
+        a = _POOL.submit(sc.run, origins[:h], dirs[:h], **_split(kw, 0, h))
+        b = sc.run(origins[h:], dirs[h:], **_split(kw, h, n))
         ra = a.result()
         if isinstance(ra, dict):
             return {k: np.concatenate([ra[k], b[k]]) for k in ra}
@@ -214,22 +215,24 @@ class Renderer:
 
     def cast(self, t_s: float, origin: np.ndarray, dirs: np.ndarray) -> Hits:
         sc = self._embree(t_s)
-        o = np.broadcast_to(np.asarray(origin, np.float32), dirs.shape).copy()
-        r = self._run(sc, o, dirs.astype(np.float32), output=1)
+        key = (id(dirs), tuple(np.asarray(origin, np.float64)))
+        if key not in self._f32:
+            self._f32[key] = (np.ascontiguousarray(np.broadcast_to(np.asarray(origin, np.float32), dirs.shape)),
+                              np.ascontiguousarray(dirs, dtype=np.float32))
+        o, d = self._f32[key]
+        r = self._run(sc, o, d, output=1)
         face = r["primID"].astype(np.int64)
         face[r["geomID"] < 0] = -1
         t = r["tfar"].astype(np.float64)
         t[face < 0] = np.inf
         return Hits(t=t, face=face, u=r["u"].astype(np.float64), v=r["v"].astype(np.float64))
 
-    def occluded(self, t_s: float, points: np.ndarray, normals: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """True where the segment from each point to ``target`` is blocked."""
+    def _occluded_rays(self, t_s: float, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """True where the segment o → o + d (float32 arrays) is blocked."""
+        if len(o) == 0:
+            return np.zeros(0, bool)
         sc = self._embree(t_s)
-        d = target[None, :] - points
-        o = points + 1e-3 * normals
-        d = target[None, :] - o
-        r = self._run(sc, o.astype(np.float32), d.astype(np.float32), query="OCCLUDED",
-                      dists=np.full(len(d), 0.999, np.float32))
+        r = self._run(sc, o, d, query="OCCLUDED", dists=np.full(len(d), 0.999, np.float32))
         return r != -1
 
     def _interp(self, per_vertex: np.ndarray, h: Hits, sel: np.ndarray) -> np.ndarray:
@@ -259,16 +262,12 @@ class Renderer:
         M = np.asarray(self.rig.laser.mirror_position_m, dtype=np.float64)
 
         # Stripe light: transmission of the screen, fall-off, foreshortening, shadow.
-        LS = S[None, :] - P
-        dS = np.linalg.norm(LS, axis=1)
-        cosS = np.clip(np.einsum("ij,ij->i", N, LS) / dS, 0.0, None)
+        gS, idx, so, sd = _light_terms(P, N, S, 2.0, 2.5)
         alpha = (S[0] - P[:, 0]) / P[:, 2]
         T = self.screen.transmission(alpha, P[:, 2])
-        lit = cosS > 0
         vis_s = np.zeros(len(sel), bool)
-        idx = np.flatnonzero(lit)
-        vis_s[idx] = ~self.occluded(t_s, P[idx], N[idx], S)
-        signal = p.ambient_ir_dn + p.stripe_ir_dn * T * cosS * (2.5 / dS) ** 2 * vis_s
+        vis_s[idx] = ~self._occluded_rays(t_s, so, sd)
+        signal = p.ambient_ir_dn + p.stripe_ir_dn * (T * gS * vis_s)
         laser_lit = np.zeros(H * W, bool)
 
         # Laser: integrate the swept plane over the exposure, only near the band.
@@ -280,12 +279,11 @@ class Renderer:
             near = np.flatnonzero((beta_p > bs.min() - pad) & (beta_p < bs.max() + pad))
             if len(near):
                 E = laser_exposure(beta_p[near], self.sweep, t_s, self.exposure_s, self.thickness_beta)
-                LM = M[None, :] - P[near]
-                dM = np.linalg.norm(LM, axis=1)
-                cosM = np.clip(np.einsum("ij,ij->i", N[near], LM) / dM, 0.0, None)
-                vis_m = ~self.occluded(t_s, P[near], N[near], M)
-                signal[near] += p.laser_ir_dn * E * cosM * (2.5 / dM) * vis_m
-                laser_lit[sel[near]] = vis_m & (E * cosM > 0.25)
+                gM, lidx, lo, ld = _light_terms(P[near], N[near], M, 1.0, 2.5)
+                vis_m = np.zeros(len(near), bool)
+                vis_m[lidx] = ~self._occluded_rays(t_s, lo, ld)
+                signal[near] += p.laser_ir_dn * E * gM * vis_m
+                laser_lit[sel[near]] = vis_m & (E * gM > 0.25)
         img = np.zeros(H * W)
         img[sel] = rho * signal
         img = img.reshape(H, W)
@@ -293,7 +291,8 @@ class Renderer:
         # Sensor: blur, shot and read noise, quantisation.
         if p.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), p.blur_sigma_px)
-        noise = rng.standard_normal(img.shape) * np.sqrt(p.read_noise_dn ** 2 + p.shot_noise_gain * np.clip(img, 0, None))
+        noise = rng.standard_normal(img.shape, dtype=np.float32) * np.sqrt(
+            p.read_noise_dn ** 2 + p.shot_noise_gain * np.clip(img, 0, None))
         img = img + noise
         if p.bit_depth == 16:
             out = np.clip(np.round(img * 256.0), 0, 65535).astype(np.uint16)
@@ -319,16 +318,13 @@ class Renderer:
         sel, P, N = self._surface(t_s, h, self.vis_origin, dirs)
         col = self._interp(self.vert_rgb, h, sel)
         L = np.asarray(p.vis_light_m, dtype=np.float64)
-        LL = L[None, :] - P
-        dL = np.linalg.norm(LL, axis=1)
-        cosL = np.clip(np.einsum("ij,ij->i", N, LL) / dL, 0.0, None)
-        idx = np.flatnonzero(cosL > 0)
+        gL, idx, lo, ld = _light_terms(P, N, L, 2.0, 3.0)
         vis_l = np.zeros(len(sel), bool)
-        vis_l[idx] = ~self.occluded(t_s, P[idx], N[idx], L)
-        shade = p.vis_ambient + p.vis_diffuse * cosL * (3.0 / dL) ** 2 * vis_l
+        vis_l[idx] = ~self._occluded_rays(t_s, lo, ld)
+        shade = p.vis_ambient + p.vis_diffuse * gL * vis_l
         img = np.zeros((H * W, 3))
         img[sel] = 255.0 * col * shade[:, None] * 0.8
-        img = img.reshape(H, W, 3) + rng.standard_normal((H, W, 3)) * p.vis_noise_dn
+        img = img.reshape(H, W, 3) + rng.standard_normal((H, W, 3), dtype=np.float32) * p.vis_noise_dn
         rgb = np.clip(np.round(img), 0, 255).astype(np.uint8)
         depth = np.zeros(H * W)
         depth[sel] = h.t[sel]  # unit-z rays in VIS coordinates: the parameter is z_vis
@@ -396,8 +392,42 @@ def _surface_kernel(faces, face, u, v, t, sel, origin, dirs, vn):
     return P, N
 
 
+@numba.njit(cache=True, nogil=True)
+def _light_terms(P, N, L, power, d0):
+    """Foreshortening × fall-off of a point light L at points P with normals N, and the shadow
+    rays (float32 origins, directions to L) of the points that face it.
+
+    Returns g (n,) = cos θ · (d0 / |L − P|)^power (0 where facing away), idx (m,) of the facing
+    points, origins (m, 3), directions (m, 3)."""
+    n = P.shape[0]
+    g = np.zeros(n)
+    lit = np.zeros(n, np.bool_)
+    m = 0
+    for k in range(n):
+        lx, ly, lz = L[0] - P[k, 0], L[1] - P[k, 1], L[2] - P[k, 2]
+        dist = np.sqrt(lx * lx + ly * ly + lz * lz)
+        c = (N[k, 0] * lx + N[k, 1] * ly + N[k, 2] * lz) / dist
+        if c > 0:
+            g[k] = c * (d0 / dist) ** power
+            lit[k] = True
+            m += 1
+    idx = np.empty(m, np.int64)
+    o = np.empty((m, 3), np.float32)
+    d = np.empty((m, 3), np.float32)
+    j = 0
+    for k in range(n):
+        if lit[k]:
+            idx[j] = k
+            for c in range(3):
+                oc = P[k, c] + 1e-3 * N[k, c]
+                o[j, c] = oc
+                d[j, c] = L[c] - oc
+            j += 1
+    return g, idx, o, d
+
+
 def _split(kw: dict, a: int, b: int) -> dict:
     out = dict(kw)
     if "dists" in out:
-        out["dists"] = out["dists"][a:b].copy()
+        out["dists"] = out["dists"][a:b]
     return out

@@ -71,6 +71,9 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
         raise ValueError("a capture needs at least one IR frame")
     sc = build_scene(scene, rig, seed=seed, motion=motion, speed=speed)
     renderer = Renderer(rig, sc, params)
+    # A second renderer of the same scene renders every other frame in a second thread
+    # (Embree and the numba kernels release the GIL).
+    renderer2 = Renderer(rig, build_scene(scene, rig, seed=seed, motion=motion, speed=speed), params)
     background = Renderer(rig, sc.without_foreground(), params)
     vplanes = renderer.vplanes()
     t0 = time.perf_counter()
@@ -80,7 +83,7 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
 
     def submit(fn, *a):
         pending.append(pool.submit(fn, *a))
-        if len(pending) > 24:
+        if len(pending) > 4:
             pending.pop(0).result()
 
     bar = None
@@ -98,23 +101,38 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
             submit(w.write_background_ir, j, f.image)
             v = background.render_vis(tb, _rng(seed, 3, j))
             submit(w.write_background_vis, j, v.rgb)
-        for i in range(n_ir):
+        def render(i):
+            r = renderer if i % 2 == 0 else renderer2
             t = i / fps
-            f = renderer.render_ir(t, _rng(seed, 0, i))
-            betas.append((i, f.beta))
-            submit(w.write_ir, i, f.image)
-            submit(w.write_gt_ir, i, f.depth_m, f.mask)
-            submit(w.write_extra, f"gt/ir_laser/{i:06d}.png", _mask_png(f.laser_lit))
-            submit(w.write_extra, f"gt/ir_stripe_lit/{i:06d}.png", _mask_png(f.stripe_lit))
+            f = r.render_ir(t, _rng(seed, 0, i))
             k = rig.timing.vis_frame_of_ir(i)
-            if k is not None:
-                v = renderer.render_vis(t, _rng(seed, 1, i))
-                submit(w.write_vis, k, v.rgb)
-                submit(w.write_gt_vis, k, v.depth_m, v.mask)
+            v = r.render_vis(t, _rng(seed, 1, i)) if k is not None else None
+            return i, f, k, v
+
+        def write(i, f, k, v):
+            w.write_ir(i, f.image)
+            w.write_gt_ir(i, f.depth_m, f.mask)
+            w.write_extra(f"gt/ir_laser/{i:06d}.png", _mask_png(f.laser_lit))
+            w.write_extra(f"gt/ir_stripe_lit/{i:06d}.png", _mask_png(f.stripe_lit))
+            if v is not None:
+                w.write_vis(k, v.rgb)
+                w.write_gt_vis(k, v.depth_m, v.mask)
                 shadow = bg_lit & ~v.lit & ~v.mask & (v.depth_m > 0)
-                submit(w.write_extra, f"gt/vis_shadow/{k:06d}.png", _mask_png(shadow))
+                w.write_extra(f"gt/vis_shadow/{k:06d}.png", _mask_png(shadow))
+
+        frames = cf.ThreadPoolExecutor(max_workers=2)
+        inflight: list[cf.Future] = []
+        nxt = 0
+        while nxt < n_ir or inflight:
+            while nxt < n_ir and len(inflight) < 2:  # bounded: memory does not grow with length
+                inflight.append(frames.submit(render, nxt))
+                nxt += 1
+            i, f, k, v = inflight.pop(0).result()
+            betas.append((i, f.beta))
+            submit(write, i, f, k, v)
             if bar is not None:
                 bar.update(1)
+        frames.shutdown()
         for fut in pending:
             fut.result()
         w.write_hplane(betas)
