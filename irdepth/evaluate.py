@@ -255,3 +255,216 @@ def mask_metrics(mask: np.ndarray, true_mask: np.ndarray) -> dict:
     return dict(iou=inter / union if union else 1.0,
                 recall=inter / int(b.sum()) if b.any() else 1.0,
                 precision=inter / int(a.sum()) if a.any() else 1.0)
+
+
+# ----------------------------------------------------------------------------------------------
+# A whole reconstruction against a recording's truth
+# ----------------------------------------------------------------------------------------------
+
+class _PooledError:
+    """Running median/percentiles of |error| over many frames without keeping every sample."""
+
+    def __init__(self, max_m: float = 2.0, step_m: float = 1e-4):
+        self.step = step_m
+        self.hist = np.zeros(int(max_m / step_m) + 1, np.int64)
+        self.n = 0
+
+    def add(self, err_m: np.ndarray) -> None:
+        e = np.asarray(err_m, np.float64)
+        if len(e):
+            b = np.minimum((e / self.step).astype(np.int64), len(self.hist) - 1)
+            self.hist += np.bincount(b, minlength=len(self.hist))
+            self.n += len(e)
+
+    def percentile(self, q: float) -> float:
+        if self.n == 0:
+            return float("nan")
+        c = np.cumsum(self.hist)
+        return float((np.searchsorted(c, q / 100.0 * self.n) + 0.5) * self.step)
+
+
+def _sample(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    r = np.clip(np.round(rows).astype(np.int64), 0, img.shape[0] - 1)
+    c = np.clip(np.round(cols).astype(np.int64), 0, img.shape[1] - 1)
+    return img[r, c]
+
+
+def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> dict:
+    """All figures of a reconstruction against its recording's ground truth.
+
+    Parameters
+    ----------
+    recon : irdepth.output.ReconstructionReader
+    rec : irdepth.recording.Recording
+        Must hold ground truth and match the reconstruction (sizes, frame counts).
+
+    Returns
+    -------
+    dict
+        ``lines`` (pooled over IR frames: identified fraction of foreground line pixels, gross
+        fraction, median relative error, by method), ``hline`` (recall, false fraction, row and
+        depth error, β error), ``dense`` (pooled over VIS frames: coverage, spill, median and p90
+        |z − z_true|), ``vis_mask`` (mean IoU, shadow left), and ``per_ir`` / ``per_vis`` lists.
+    """
+    import cv2
+
+    from irdepth.errors import InputError
+    from irdepth.types import METHOD_NAMES
+
+    if not rec.has_gt:
+        raise InputError(f"{rec.path}: the recording has no ground truth (gt/) to evaluate against")
+    rig = rec.rig
+    s = recon.summary
+    a, b = s.get("ir_frames", [0, rec.n_ir])
+    if b > rec.n_ir:
+        raise InputError(f"{recon.out}: reconstruction covers IR frames {a}:{b} but {rec.path} has {rec.n_ir}")
+    if recon.ir_frames and max(recon.ir_frames) >= rec.n_ir:
+        raise InputError(f"{recon.out}: ir_lines/ has frame {max(recon.ir_frames)} beyond the recording's {rec.n_ir} IR frames")
+    if recon.depth_frames and max(recon.depth_frames) >= rec.n_vis:
+        raise InputError(f"{recon.out}: depth/ has frame {max(recon.depth_frames)} beyond the recording's {rec.n_vis} VIS frames")
+    if recon.depth_frames:
+        d0 = recon.depth_m(recon.depth_frames[0])
+        if d0.shape != rig.vis_camera.shape:
+            raise InputError(f"{recon.out}/depth: frames are {d0.shape[1]}x{d0.shape[0]} but the recording's VIS "
+                             f"camera is {rig.vis_camera.width_px}x{rig.vis_camera.height_px}")
+    rays = rig.ir_camera.ray_grid()
+    gt_beta = rec.gt_hplane()
+
+    def gt_png(sub, i):
+        p = rec.path / "gt" / sub / f"{i:06d}.png"
+        m = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        return None if m is None else m > 0
+
+    line_err = _PooledError()
+    line_rel = _PooledError(max_m=1.0, step_m=1e-5)
+    h_err = _PooledError()
+    n_fg = n_id = n_gross = 0
+    by_method: dict = {}
+    h_true = h_hit = h_found = h_false = 0
+    beta_err = []
+    per_ir = []
+    for i in recon.ir_frames:
+        L = recon.lines(i)
+        if L is None:
+            continue
+        zt_img = rec.gt_ir_depth_m(i)
+        fg_img = rec.gt_ir_mask(i)
+        rows, cols = L["row"], L["col_px"]
+        z = L["depth_m"].astype(np.float64)
+        zt = _sample(zt_img, rows, cols)
+        fg = _sample(fg_img, rows, cols) & (zt > 0)
+        ident = np.isfinite(z) & (z > 0)
+        seg = np.repeat(np.arange(len(L["start"]) - 1), np.diff(L["start"]))
+        meth = L["method"][seg] if len(seg) else np.zeros(0, np.int8)
+        m = line_depth_metrics(np.where(ident, z, np.nan)[fg], zt[fg], ident[fg], gross_m=gross_m)
+        e = np.abs(z[fg & ident] - zt[fg & ident])
+        line_err.add(e)
+        line_rel.add(e / zt[fg & ident])
+        n_fg += int(fg.sum())
+        n_id += int((fg & ident).sum())
+        n_gross += int((e > gross_m).sum())
+        for code in np.unique(meth[fg & ident]) if len(meth) else []:
+            nm = METHOD_NAMES.get(int(code), str(code))
+            by_method[nm] = by_method.get(nm, 0) + int(((meth == code) & fg & ident).sum())
+        # H-line: rows against the truth, β against gt/hplane.csv, depth of the H-line pixels.
+        lit = gt_png("ir_laser", i)
+        true_rows = true_hline_rows(zt_img, rays, rig.my_m, gt_beta[i], lit)
+        hm = hline_metrics(L["hline_row_px"], true_rows)
+        h_true += hm["n_true"]
+        h_hit += hm["n_hit"]
+        h_found += hm["n_found"]
+        h_false += int(round(hm["false_fraction"] * hm["n_found"]))
+        beta = float(L["beta"])
+        hd_med = float("nan")
+        if np.isfinite(beta):
+            beta_err.append(beta - gt_beta[i])
+            hr = L["hline_row_px"]
+            hc = np.flatnonzero(np.isfinite(hr))
+            if len(hc):
+                r0 = np.clip(np.floor(hr[hc]).astype(int), 0, rays.shape[0] - 2)
+                fr = hr[hc] - r0
+                vy = rays[r0, hc, 1] * (1 - fr) + rays[r0 + 1, hc, 1] * fr
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    zh = rig.my_m / (vy - beta)
+                zth = _sample(zt_img, hr[hc], hc)
+                okh = (zth > 0) & np.isfinite(zh) & (zh > 0) & (np.abs(hr[hc] - true_rows[hc]) <= 1.0)
+                eh = np.abs(zh[okh] - zth[okh])
+                h_err.add(eh)
+                hd_med = float(np.median(eh)) if len(eh) else float("nan")
+        per_ir.append(dict(ir_frame=i, **{f"lines_{k}": v for k, v in m.items()},
+                           hline_recall=hm["recall"], hline_false_fraction=hm["false_fraction"],
+                           hline_depth_median_m=hd_med,
+                           beta_error=float(beta - gt_beta[i]) if np.isfinite(beta) else float("nan"),
+                           beta_predicted=bool(L.get("beta_predicted", False))))
+        if on_frame:
+            on_frame()
+
+    dense_err = _PooledError()
+    n_vfg = n_vcov = n_vdepth = n_vspill = 0
+    ious, shadow_left = [], []
+    per_vis = []
+    for k in recon.depth_frames:
+        d = recon.depth_m(k)
+        zt = rec.gt_vis_depth_m(k)
+        mt = rec.gt_vis_mask(k)
+        dm = dense_metrics(d, zt, mt)
+        sel = mt & (zt > 0) & (d > 0)
+        dense_err.add(np.abs(d[sel] - zt[sel]))
+        n_vfg += dm["n_foreground"]
+        n_vcov += int(sel.sum())
+        n_vdepth += dm["n_depth"]
+        n_vspill += int(((d > 0) & ~(mt & (zt > 0))).sum())
+        row = dict(vis_frame=k, **dm)
+        vm = recon.vis_mask(k)
+        if vm is not None:
+            mm = mask_metrics(vm, mt)
+            ious.append(mm["iou"])
+            row["mask_iou"] = mm["iou"]
+            sh = gt_png("vis_shadow", k)
+            if sh is not None and sh.sum() > 0:
+                shadow_left.append(float((vm & sh).sum() / sh.sum()))
+                row["shadow_left"] = shadow_left[-1]
+        per_vis.append(row)
+
+    nanf = float("nan")
+    return dict(
+        recording=str(rec.path), reconstruction=str(recon.out),
+        lines=dict(identified_fraction=n_id / n_fg if n_fg else nanf,
+                   gross_fraction=n_gross / n_id if n_id else nanf,
+                   median_rel_error=line_rel.percentile(50), median_abs_error_m=line_err.percentile(50),
+                   p90_abs_error_m=line_err.percentile(90), n_foreground_line_px=n_fg, n_identified_px=n_id,
+                   identified_by_method={k: v / n_fg for k, v in sorted(by_method.items())} if n_fg else {}),
+        hline=dict(recall=h_hit / h_true if h_true else nanf, false_fraction=h_false / h_found if h_found else nanf,
+                   depth_median_abs_error_m=h_err.percentile(50),
+                   beta_median_abs_error=float(np.median(np.abs(beta_err))) if beta_err else nanf,
+                   beta_median_abs_error_px=float(np.median(np.abs(beta_err))) * rig.ir_camera.fy_px if beta_err else nanf),
+        dense=dict(coverage=n_vcov / n_vfg if n_vfg else nanf, spill=n_vspill / n_vdepth if n_vdepth else 0.0,
+                   median_abs_error_m=dense_err.percentile(50), p90_abs_error_m=dense_err.percentile(90),
+                   n_vis_frames=len(per_vis)),
+        vis_mask=dict(mean_iou=float(np.mean(ious)) if ious else nanf,
+                      mean_shadow_left=float(np.mean(shadow_left)) if shadow_left else nanf),
+        per_ir=per_ir, per_vis=per_vis)
+
+
+HEADLINE_GOALS = {
+    # (section, key): (goal, "min" or "max") — the issues' goals, printed beside the figures.
+    ("lines", "identified_fraction"): (0.95, "min"),
+    ("lines", "gross_fraction"): (0.005, "max"),
+    ("lines", "median_rel_error"): (0.003, "max"),
+    ("dense", "coverage"): (0.98, "min"),
+    ("dense", "spill"): (0.02, "max"),
+    ("dense", "median_abs_error_m"): (0.01, "max"),
+    ("dense", "p90_abs_error_m"): (0.03, "max"),
+}
+
+
+def headline(metrics: dict) -> list[str]:
+    """One line per headline figure with its goal, for the CLI and the README."""
+    lines = []
+    for (sec, key), (goal, kind) in HEADLINE_GOALS.items():
+        v = metrics.get(sec, {}).get(key, float("nan"))
+        ok = (v >= goal) if kind == "min" else (v <= goal)
+        unit = " m" if key.endswith("_m") else ""
+        lines.append(f"{sec}.{key:<22} {v:10.4f}{unit}   goal {'≥' if kind == 'min' else '≤'} {goal:g}{unit}   "
+                     f"{'ok' if ok else 'MISSED'}")
+    return lines

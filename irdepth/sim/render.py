@@ -61,7 +61,7 @@ class SimParams:
     """β range of the sweep; by default it covers the view from the wall to 2 m."""
     ambient_ir_dn: float = 16.0
     """Ambient IR at albedo 1, digital numbers."""
-    stripe_ir_dn: float = 150.0
+    stripe_ir_dn: float = 190.0
     """Stripe light at albedo 1, 2.5 m, normal incidence, open stripe."""
     laser_ir_dn: float = 120.0
     """Laser band plateau at albedo 1, 2.5 m, normal incidence."""

@@ -1,0 +1,179 @@
+"""The writer of a reconstruction's outputs (RECORDING.md, "Outputs of a reconstruction").
+
+::
+
+    OUT/
+      depth/000000.png       uint16 mm, dense depth aligned to VIS frame 000000, 0 = unknown
+      ir_lines/000000.png    uint16 mm, sparse depth of identified lines and the H-line, IR frame 000000
+      summary.json           per-frame counts and timings; ``"complete": true`` once every frame is written
+      lines/000000.npz       (extra) the IR frame's line pixels: rows, cols_px, depth_m, method,
+                             confidence, segment; the H-line rows, β and whether β was predicted
+      vis_mask/000000.png    (extra) the VIS foreground silhouette used for densification
+      cloud/000000.ply       (extra, on request) coloured point cloud of the VIS frame
+      preview.mp4 / preview.png  (extra, on request) colour | depth side by side
+
+Every file is written under a temporary name and renamed, so a file under its final name is always
+whole. ``summary.json`` is written last; an interrupted run leaves a summary with
+``"complete": false`` and the reason.
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from irdepth.errors import InputError
+
+
+def _atomic_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+def depth_to_png16(depth_m: np.ndarray) -> np.ndarray:
+    """Depth in metres (0 or NaN = unknown) → uint16 millimetres, clipped to 65535."""
+    d = np.nan_to_num(np.asarray(depth_m, np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    return np.clip(np.round(d * 1000.0), 0, 65535).astype(np.uint16)
+
+
+class OutputWriter:
+    """Writes the outputs of one reconstruction into ``out``.
+
+    Parameters
+    ----------
+    out : path
+        Output folder; created if needed. A non-empty folder is refused unless ``overwrite``.
+    overwrite : bool
+        Allow writing into a non-empty folder (only one that holds a previous reconstruction's
+        ``summary.json`` or is otherwise one of ours).
+    """
+
+    def __init__(self, out: str | Path, *, overwrite: bool = False):
+        self.out = Path(out)
+        if self.out.exists() and not self.out.is_dir():
+            raise InputError(f"{self.out}: exists and is not a folder")
+        if self.out.exists() and any(self.out.iterdir()):
+            if not overwrite:
+                raise InputError(f"{self.out}: output folder is not empty (use --overwrite to replace it)")
+            if not (self.out / "summary.json").exists() and not (self.out / "depth").exists():
+                raise InputError(f"{self.out}: not overwriting a non-empty folder that is not a reconstruction")
+            for sub in ("depth", "ir_lines", "lines", "vis_mask", "cloud"):
+                d = self.out / sub
+                if d.is_dir():
+                    for f in d.iterdir():
+                        f.unlink()
+            for f in ("summary.json", "preview.mp4", "preview.png"):
+                (self.out / f).unlink(missing_ok=True)
+        for sub in ("depth", "ir_lines", "lines", "vis_mask"):
+            (self.out / sub).mkdir(parents=True, exist_ok=True)
+
+    def _png(self, sub: str, index: int, img: np.ndarray) -> None:
+        ok, buf = cv2.imencode(".png", img)
+        if not ok:
+            raise RuntimeError(f"{self.out / sub}: PNG encoding failed for frame {index}")
+        _atomic_bytes(self.out / sub / f"{index:06d}.png", buf.tobytes())
+
+    def write_depth(self, k: int, depth_m: np.ndarray) -> None:
+        self._png("depth", k, depth_to_png16(depth_m))
+
+    def write_ir_lines(self, i: int, depth_mm: np.ndarray) -> None:
+        self._png("ir_lines", i, np.asarray(depth_mm, np.uint16))
+
+    def write_vis_mask(self, k: int, mask: np.ndarray) -> None:
+        self._png("vis_mask", k, np.where(mask, 255, 0).astype(np.uint8))
+
+    def write_lines(self, i: int, **arrays: np.ndarray) -> None:
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        _atomic_bytes(self.out / "lines" / f"{i:06d}.npz", buf.getvalue())
+
+    def write_ply(self, k: int, points_m: np.ndarray, rgb: np.ndarray) -> None:
+        """A binary little-endian PLY of points (N, 3) float32 with colours (N, 3) uint8."""
+        (self.out / "cloud").mkdir(exist_ok=True)
+        n = len(points_m)
+        head = ("ply\nformat binary_little_endian 1.0\n"
+                f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
+                "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n").encode()
+        rec = np.empty(n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")])
+        rec["x"], rec["y"], rec["z"] = points_m[:, 0], points_m[:, 1], points_m[:, 2]
+        rec["r"], rec["g"], rec["b"] = rgb[:, 0], rgb[:, 1], rgb[:, 2]
+        _atomic_bytes(self.out / "cloud" / f"{k:06d}.ply", head + rec.tobytes())
+
+    def write_bytes(self, rel: str, data: bytes) -> None:
+        p = self.out / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        _atomic_bytes(p, data)
+
+    def write_summary(self, summary: dict) -> None:
+        _atomic_bytes(self.out / "summary.json", json.dumps(summary, indent=1, default=_json_default).encode())
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def read_ply(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a PLY written by :meth:`OutputWriter.write_ply` → (points (N,3) float32, rgb (N,3) uint8)."""
+    data = Path(path).read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    n = int([ln for ln in data[:end].decode().splitlines() if ln.startswith("element vertex")][0].split()[-1])
+    rec = np.frombuffer(data[end:], dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")], count=n)
+    return np.stack([rec["x"], rec["y"], rec["z"]], 1), np.stack([rec["r"], rec["g"], rec["b"]], 1)
+
+
+class ReconstructionReader:
+    """Reads a reconstruction folder written by :class:`OutputWriter` (for evaluation and tools)."""
+
+    def __init__(self, out: str | Path):
+        self.out = Path(out)
+        if not self.out.is_dir():
+            raise InputError(f"{self.out}: reconstruction folder not found")
+        sp = self.out / "summary.json"
+        if not sp.is_file():
+            raise InputError(f"{sp}: missing (not a reconstruction, or one that did not finish)")
+        try:
+            self.summary = json.loads(sp.read_text())
+        except json.JSONDecodeError as e:
+            raise InputError(f"{sp}: not valid JSON ({e})") from None
+        if not self.summary.get("complete", False):
+            raise InputError(f"{sp}: the reconstruction did not complete ({self.summary.get('error', 'no reason given')})")
+        self.depth_frames = sorted(int(p.stem) for p in (self.out / "depth").glob("*.png"))
+        self.ir_frames = sorted(int(p.stem) for p in (self.out / "ir_lines").glob("*.png"))
+
+    def _png(self, sub: str, index: int) -> np.ndarray:
+        p = self.out / sub / f"{index:06d}.png"
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise InputError(f"{p}: missing or unreadable")
+        return img
+
+    def depth_m(self, k: int) -> np.ndarray:
+        return self._png("depth", k).astype(np.float64) / 1000.0
+
+    def ir_lines_m(self, i: int) -> np.ndarray:
+        return self._png("ir_lines", i).astype(np.float64) / 1000.0
+
+    def vis_mask(self, k: int) -> np.ndarray | None:
+        p = self.out / "vis_mask" / f"{k:06d}.png"
+        return cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) > 0 if p.exists() else None
+
+    def lines(self, i: int) -> dict | None:
+        p = self.out / "lines" / f"{i:06d}.npz"
+        if not p.exists():
+            return None
+        with np.load(p) as z:
+            return {k: z[k] for k in z.files}

@@ -1,0 +1,299 @@
+"""The streaming reconstruction: a recording in, dense depth for every colour frame out.
+
+Stages, each a pure function of its own module, chained here (paper Sections III–IV):
+
+1. ``hline.hline_candidates``   matched filter for the laser band, per IR frame;
+2. ``hline.locate_hline``       XOR with the neighbouring frames' candidates, short segments
+                                removed, sub-pixel centre per column (needs the next frame offline,
+                                only the previous one in causal mode);
+3. ``silhouette.ir_silhouette`` background difference → IR foreground;
+4. ``vlines.detect_vlines``     stripe edges → V-line segments clipped to the silhouette;
+5. ``identify.Identifier``      H-plane β, then α of every V-line (intra, inter, counting, inter
+                                again; catalogue and sweep prediction), over a bounded window;
+6. depth on the lines (Eq. 6) → ``ir_lines/``;
+7. for the IR frame exposed with a VIS frame: ``project.project_lines_to_vis``,
+   ``vis_silhouette.vis_silhouette`` (cast shadow removed), ``densify.densify`` → ``depth/``.
+
+Memory is bounded: frames are read one at a time and only the identification window (about one
+sweep period) is held, so a long recording costs what a short one does.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import defaultdict, deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from irdepth import __version__
+from irdepth.densify import densify
+from irdepth.hline import hline_candidates, locate_hline
+from irdepth.identify import FrameLines, IdentifyConfig, Identifier, frame_counts, line_depth_m, sparse_depth_image
+from irdepth.hplane import hline_depth_m
+from irdepth.output import OutputWriter
+from irdepth.project import project_lines_to_vis
+from irdepth.recording import Recording
+from irdepth.silhouette import background_model, ir_silhouette
+from irdepth.vis_silhouette import vis_background, vis_silhouette
+from irdepth.vlines import detect_vlines
+
+
+@dataclass(frozen=True)
+class ReconstructConfig:
+    """What a reconstruction does; every field has the default the CLI uses."""
+
+    causal: bool = False
+    """Live mode: use only past frames (H-line XOR with the previous frame, causal identification)."""
+    identify: IdentifyConfig = field(default_factory=IdentifyConfig)
+    """Identification switches and thresholds (``causal`` above overrides ``identify.causal``)."""
+    laser_height_px: float = 7.5
+    """Height of the laser band in IR pixels (exposure time × sweep speed)."""
+    densify_method: str | None = None
+    """Interpolator of :func:`irdepth.densify.densify` (None: its default)."""
+    remove_shadow: bool = True
+    """Remove the subject's cast shadow from the VIS silhouette."""
+    ply: bool = False
+    """Write a coloured point cloud per VIS frame."""
+    preview: bool = True
+    """Write ``preview.png``, a contact sheet of colour | depth."""
+    preview_video: bool = False
+    """Write ``preview.mp4`` of colour | depth for every VIS frame."""
+
+
+class _Timer:
+    def __init__(self):
+        self.ms = defaultdict(float)
+        self.n = defaultdict(int)
+
+    def __call__(self, name: str):
+        return _Span(self, name)
+
+
+class _Span:
+    def __init__(self, timer, name):
+        self.t, self.name = timer, name
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *a):
+        self.t.ms[self.name] += 1e3 * (time.perf_counter() - self.t0)
+        self.t.n[self.name] += 1
+
+
+def _line_samples(fl: FrameLines, rig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Identified line pixels and H-line pixels with their depth: rows, cols, depth_m, confidence."""
+    vl = fl.vlines
+    z = line_depth_m(vl, fl.alpha, rig)
+    ok = np.isfinite(z) & (z > 0)
+    rows, cols, depth, conf = [vl.row[ok]], [vl.col_px[ok]], [z[ok]], [np.asarray(fl.confidence)[ok]]
+    if np.isfinite(fl.beta):
+        zh = hline_depth_m(fl.hline, fl.beta, rig)
+        hc = np.flatnonzero(np.isfinite(zh) & (zh > 0))
+        rows.append(fl.hline.row_px[hc])
+        cols.append(hc.astype(np.float64))
+        depth.append(zh[hc])
+        conf.append(np.full(len(hc), 0.8, np.float32))
+    return (np.concatenate(rows).astype(np.float64), np.concatenate(cols).astype(np.float64),
+            np.concatenate(depth), np.concatenate(conf).astype(np.float32))
+
+
+def depth_colormap(depth_m: np.ndarray, z_range: tuple[float, float] | None = None) -> np.ndarray:
+    """Depth (m, 0 = unknown) → RGB uint8 (near = warm), unknown black."""
+    import cv2
+
+    d = np.asarray(depth_m, np.float64)
+    ok = d > 0
+    if z_range is None:
+        z_range = (np.percentile(d[ok], 2), np.percentile(d[ok], 98)) if ok.sum() > 10 else (1.0, 4.0)
+    lo, hi = z_range
+    t = np.clip((d - lo) / max(hi - lo, 1e-6), 0, 1)
+    img = cv2.applyColorMap((255 * (1 - t)).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1]
+    img[~ok] = 0
+    return img
+
+
+def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig = ReconstructConfig(),
+                start: int = 0, stop: int | None = None,
+                on_frame: Callable[[int], None] | None = None) -> dict:
+    """Reconstruct IR frames [start, stop) of a recording and write the outputs.
+
+    Parameters
+    ----------
+    rec : Recording
+        The opened recording (its rig is the one used).
+    out : OutputWriter
+        Where the outputs go.
+    config : ReconstructConfig
+    start, stop : int
+        IR frame range; VIS frames whose IR frame lies in it are densified.
+    on_frame : callable, optional
+        Called with the IR index after each IR frame is read (progress).
+
+    Returns
+    -------
+    dict
+        The summary also written to ``summary.json``.
+    """
+    rig = rec.rig
+    stop = rec.n_ir if stop is None else min(stop, rec.n_ir)
+    if not 0 <= start < stop:
+        from irdepth.errors import InputError
+
+        raise InputError(f"{rec.path}: frame range {start}:{stop} is empty (the recording has {rec.n_ir} IR frames)")
+    icfg = dataclasses.replace(config.identify, causal=config.causal)
+    timer = _Timer()
+    t_start = time.perf_counter()
+
+    with timer("background"):
+        bg_ir = background_model(rec.background_ir())
+        bg_vis = vis_background(rec.background_vis())
+    ident = Identifier(rig, icfg)
+    per_frame: list[dict] = []
+    n_vis_total = sum(1 for k in range(rec.n_vis) if start <= rec.ir_frame_of_vis(k) < stop)
+    sheet_every = max(1, n_vis_total // 6)
+    sheet: list[np.ndarray] = []
+    video = None
+    n_vis_done = 0
+
+    def emit(fl: FrameLines) -> None:
+        nonlocal video, n_vis_done
+        with timer("triangulate"):
+            sparse_mm = sparse_depth_image(fl, rig)
+            rows, cols, depth, conf = _line_samples(fl, rig)
+            vl = fl.vlines
+            z_lines = line_depth_m(vl, fl.alpha, rig)
+        with timer("write"):
+            out.write_ir_lines(fl.index, sparse_mm)
+            out.write_lines(fl.index, row=vl.row, col_px=vl.col_px, start=vl.start, polarity=vl.polarity,
+                            alpha=fl.alpha, method=fl.method, depth_m=z_lines.astype(np.float32),
+                            confidence=np.asarray(fl.confidence, np.float32), hline_row_px=fl.hline.row_px,
+                            beta=np.float64(fl.beta), beta_predicted=np.bool_(fl.beta_predicted))
+        counts = frame_counts(fl)
+        counts["ir_frame"] = fl.index
+        k = rig.timing.vis_frame_of_ir(fl.index)
+        if k is not None and k < rec.n_vis:
+            with timer("read_vis"):
+                rgb = rec.vis_frame(k)
+            with timer("project"):
+                sp, spc = project_lines_to_vis(rows, cols, depth, rig, confidence=conf)
+            with timer("vis_silhouette"):
+                vmask = vis_silhouette(rgb, bg_vis, sparse_depth_m=sp, remove_shadow=config.remove_shadow)
+            with timer("densify"):
+                kw = {} if config.densify_method is None else {"method": config.densify_method}
+                dense = densify(sp, vmask, rgb=rgb, confidence=spc, **kw)
+            with timer("write"):
+                out.write_depth(k, dense)
+                out.write_vis_mask(k, vmask)
+                if config.ply:
+                    vc = rig.vis_camera
+                    vv, uu = np.nonzero(dense > 0)
+                    rays = vc.pixel_to_ray(np.stack([uu, vv], 1).astype(np.float64))
+                    pts = rays * dense[vv, uu][:, None]
+                    out.write_ply(k, pts.astype(np.float32), rgb[vv, uu])
+                if config.preview or config.preview_video:
+                    side = np.hstack([rgb, depth_colormap(dense)])
+                    if config.preview and n_vis_done % sheet_every == 0 and len(sheet) < 6:
+                        sheet.append(side)
+                    if config.preview_video:
+                        import cv2
+
+                        if video is None:
+                            video = cv2.VideoWriter(str(out.out / ".preview.mp4.tmp.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
+                                                    rig.timing.ir_fps_hz / rig.timing.vis_every, (side.shape[1], side.shape[0]))
+                        video.write(side[..., ::-1])
+            counts["vis_frame"] = k
+            counts["vis_depth_px"] = int((dense > 0).sum())
+            n_vis_done += 1
+        per_frame.append(counts)
+
+    # Offline, frame j's H-line needs frame j+1's candidates; causally only frame j-1's.
+    window: deque = deque()
+    prev_mask = None
+
+    def process(j, frame, mask, resp, pmask, nmask):
+        with timer("hline"):
+            hl = locate_hline(resp, mask, prev_mask=pmask, next_mask=nmask)
+        with timer("silhouette"):
+            sil = ir_silhouette(frame, bg_ir, hline=hl)
+        with timer("vlines"):
+            vl = detect_vlines(frame, sil)
+        with timer("identify"):
+            finals = ident.push(j, hl, vl, sil)
+        for fl in finals:
+            emit(fl)
+
+    it = rec.iter_ir(start, stop)
+    while True:
+        with timer("read_ir"):
+            item = next(it, None)
+        if item is None:
+            break
+        i, frame = item
+        with timer("hline"):
+            mask, resp = hline_candidates(frame, height_px=config.laser_height_px)
+        if config.causal:
+            process(i, frame, mask, resp, prev_mask, None)
+            prev_mask = mask
+        else:
+            window.append((i, frame, mask, resp))
+            if len(window) == 2 and window[0][0] == start:
+                j, f0, m0, r0 = window[0]
+                process(j, f0, m0, r0, None, window[1][2])
+            elif len(window) == 3:
+                j, f1, m1, r1 = window[1]
+                process(j, f1, m1, r1, window[0][2], window[2][2])
+                window.popleft()
+        if on_frame is not None:
+            on_frame(i)
+    if not config.causal and window:
+        j, fl_, ml, rl = window[-1]
+        pm = window[-2][2] if len(window) >= 2 else None
+        if len(window) == 1:  # a single-frame range
+            process(j, fl_, ml, rl, None, None)
+        else:
+            process(j, fl_, ml, rl, pm, None)
+    with timer("identify"):
+        finals = ident.flush()
+    for fl in finals:
+        emit(fl)
+
+    if video is not None:
+        import os
+
+        video.release()
+        os.replace(out.out / ".preview.mp4.tmp.mp4", out.out / "preview.mp4")
+    if sheet:
+        import cv2
+
+        ok, buf = cv2.imencode(".png", np.vstack(sheet)[..., ::-1])
+        out.write_bytes("preview.png", buf.tobytes())
+
+    elapsed = time.perf_counter() - t_start
+    n_ir = stop - start
+    per_frame.sort(key=lambda c: c["ir_frame"])
+    summary = dict(
+        irdepth_version=__version__, recording=str(rec.path), complete=True,
+        ir_frames=[start, stop], n_ir=n_ir, n_vis=n_vis_done, causal=config.causal,
+        config=dataclasses.asdict(config), seconds=elapsed, ir_fps=n_ir / elapsed if elapsed > 0 else None,
+        stage_ms_per_ir_frame={k: v / n_ir for k, v in timer.ms.items()},
+        totals=_totals(per_frame), frames=per_frame)
+    out.write_summary(summary)
+    return summary
+
+
+def _totals(per_frame: list[dict]) -> dict:
+    tot: dict = defaultdict(int)
+    for c in per_frame:
+        for k, v in c.items():
+            if k in ("ir_frame", "vis_frame"):
+                continue
+            if isinstance(v, (int, np.integer)):
+                tot[k] += int(v)
+            elif isinstance(v, dict):
+                for kk, vv in v.items():
+                    if isinstance(vv, (int, np.integer)):
+                        tot[f"{k}.{kk}"] += int(vv)
+    return dict(tot)
