@@ -219,7 +219,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         with timer("silhouette"):
             sil = ir_silhouette(frame, bg_ir, hline=hl)
         with timer("vlines"):
-            vl = detect_vlines(frame, sil)
+            vl = detect_vlines(frame, sil, hline=hl)
         with timer("identify"):
             finals = ident.push(j, hl, vl, sil)
         for fl in finals:

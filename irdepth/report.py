@@ -66,10 +66,10 @@ def write_report(metrics: dict, recon, rec, out_dir: str | Path, *, n_examples: 
         ax[0].plot(i, [r["lines_gross_fraction"] for r in pi], label="gross errors > 5 cm")
         ax[0].set_ylim(0, 1.05); ax[0].set_xlabel("IR frame"); ax[0].legend(fontsize=8)
         frames = recon.summary.get("frames", [])
-        keys = sorted({kk for c in frames for kk, vv in c.get("identified", {}).items()} if frames else [])
+        keys = sorted({kk for c in frames for kk, vv in c.get("by_method", {}).items()} if frames else [])
         if keys:
             xs = [c["ir_frame"] for c in frames]
-            ys = [[c.get("identified", {}).get(kk, 0) for c in frames] for kk in keys]
+            ys = [[c.get("by_method", {}).get(kk, 0) for c in frames] for kk in keys]
             ax[1].stackplot(xs, ys, labels=keys)
             ax[1].set_xlabel("IR frame"); ax[1].set_ylabel("lines identified"); ax[1].legend(fontsize=7, loc="upper left")
         fig.tight_layout(); fig.savefig(out / "lines_curves.png", dpi=90); plt.close(fig)
