@@ -9,14 +9,19 @@ itself may use.
 Image formation, per sub-pixel sample (``supersample`` × ``supersample`` per pixel, averaged):
 
 * the ray meets the board (a planar chessboard with a white margin) or else a matte wall, the
-  plane z = ``wall_z_m`` in IR-camera coordinates;
+  plane z = ``wall_z_m`` in IR-camera coordinates. Every edge — the squares, the board's
+  outline, the stripes, the laser band — is anti-aliased analytically: each sample sees the
+  step through a box filter as wide as its footprint on the board, which is symmetric about the
+  true edge and so moves no edge and no corner (uniform sub-samples alone would quantise an edge
+  to 1/supersample of a pixel);
 * **ambient** captures (IR or VIS): albedo × a smooth illumination falloff;
 * **lights** captures (IR only): albedo × (stripe light + laser line + a little ambient). The
   stripe light is a point source S behind a screen of vertical stripes: a surface point P is lit
   when its α = (Sx − x)/z (Eq. 4) falls in a bright stripe of a pattern periodic in α, with soft
   edges, and dimmed by 1/|P − S|² and the cosine of incidence. The laser lights the points whose
   β = (y − My)/z lies within a thin band around the frame's β (the H-plane y − My = β·z);
-* optional Gaussian blur (a defocused view), Gaussian noise, 8-bit quantisation.
+* a Gaussian blur (the lens; :func:`render_captures` uses 0.6 px, more for a defocused view),
+  Gaussian noise, 8-bit quantisation. The rendering loop is compiled with numba.
 
 Shadows are not rendered (the board's shadow falls on the wall, which calibration ignores).
 
@@ -36,17 +41,30 @@ import numba
 import numpy as np
 
 from irdepth.calibrate import Board, CaptureSet, LightPose
-from irdepth.rig import Camera, Rig, Timing, VisCamera
+from irdepth.rig import Camera, Rig
 
 __all__ = [
-    "BoardPose", "StripePattern", "LaserLine", "board_pose", "render_view", "random_poses",
-    "light_poses", "strip_poses", "SimCaptures", "render_captures", "DEFAULT_BOARD",
+    "BoardPose", "StripePattern", "LaserLine", "board_pose", "board_for_rig", "render_view", "random_poses",
+    "light_poses", "strip_poses", "LIGHT_TILTS", "SimCaptures", "render_captures", "DEFAULT_BOARD",
 ]
 
 DEFAULT_BOARD = Board(cols=9, rows=6, square_m=0.04, border_m=0.04)
 """The simulated board: 9×6 inner corners, 40 mm squares, a 40 mm white margin."""
 
 _BLACK, _WHITE, _WALL = 0.06, 0.85, 0.42  # albedos (laser-printed toner is black in the IR)
+
+
+def board_for_rig(rig: Rig, *, min_square_px: float = 8.0, min_square_m: float = 0.04) -> Board:
+    """A 9×6 board (white margin one square wide, at most 40 mm) whose squares span at least
+    ``min_square_px`` pixels at the reference strip's depth — what a user would print for the
+    rig — in steps of 5 mm, and no smaller than ``min_square_m``."""
+    cam = rig.ir_camera
+    c0, c1 = rig.reference_strip.columns_px
+    n = np.asarray(rig.reference_strip.plane[:3], np.float64)
+    ray = np.array([(0.5 * (c0 + c1) - cam.cx_px) / cam.fx_px, 0.0, 1.0])
+    z = abs(rig.reference_strip.plane[3] / (n @ ray))
+    sq = max(min_square_m, math.ceil(min_square_px * z / cam.fx_px / 0.005) * 0.005)
+    return Board(cols=9, rows=6, square_m=round(sq, 3), border_m=min(sq, 0.04))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -145,10 +163,11 @@ def _visible(board: Board, pose: BoardPose, cams: list[tuple[Camera, np.ndarray,
 
 def random_poses(board: Board, rig: Rig, n: int, rng: np.random.Generator, *,
                  cameras: tuple[str, ...] = ("ir",), max_angle_deg: float = 40.0,
-                 fill: tuple[float, float] = (0.4, 0.75), margin_px: float = 4.0) -> list[BoardPose]:
+                 fill: tuple[float, float] = (0.35, 0.7), margin_px: float = 4.0) -> list[BoardPose]:
     """Random board poses fully visible in every named camera ("ir", "vis"), for intrinsics and
     stereo captures: yaw and pitch uniform in ±max_angle_deg, roll in ±20°, distance such that
-    the board spans ``fill`` of the first camera's image width."""
+    the board spans ``fill`` of the first camera's image width, its centre anywhere the whole
+    board stays in view (so that views reach into the image corners, where distortion shows)."""
     cams = [((rig.ir_camera if c == "ir" else rig.vis_camera), *_cam_transform(rig, c)) for c in cameras]
     cam0 = cams[0][0]
     x0, x1, y0, y1 = board.extent_m()
@@ -167,31 +186,31 @@ def random_poses(board: Board, rig: Rig, n: int, rng: np.random.Generator, *,
                           yaw_deg=rng.uniform(-max_angle_deg, max_angle_deg),
                           pitch_deg=rng.uniform(-max_angle_deg, max_angle_deg),
                           roll_deg=rng.uniform(-20, 20),
-                          offset_m=(rng.uniform(-0.6, 0.6) * half_w, rng.uniform(-0.6, 0.6) * half_h))
+                          offset_m=(rng.uniform(-0.9, 0.9) * half_w, rng.uniform(-0.9, 0.9) * half_h))
         if _visible(board, pose, cams, margin_px):
             out.append(pose)
     return out
 
 
-def light_poses(board: Board, rig: Rig, *, tilt_deg: float = 30.0, fill: float = 0.62,
-                upright: bool = False) -> list[BoardPose]:
-    """Board poses for the stripe/laser captures: the board both pitched and yawed by
-    ±tilt_deg (four combinations, plus a pitched-only and a yawed-only pose), centred in the IR
-    image, spanning ``fill`` of its width. ``upright=True`` gives fronto-parallel poses instead
-    (the degenerate capture that cannot show Sx or My)."""
+LIGHT_TILTS = ((30.0, 30.0), (-30.0, -30.0), (30.0, -30.0), (-30.0, 30.0), (30.0, 0.0), (0.0, 30.0))
+"""(pitch, yaw) of the default lights poses, degrees: both tilts in four combinations, then
+pitched only and yawed only."""
+
+
+def light_poses(board: Board, rig: Rig, *, tilts: tuple[tuple[float, float], ...] = LIGHT_TILTS,
+                fill: float = 0.62) -> list[BoardPose]:
+    """Board poses for the stripe/laser captures, one per (pitch, yaw) in ``tilts`` (degrees),
+    centred in the IR image and spanning about ``fill`` of its width (moved back until the
+    whole board is in view). ``tilts=((0, 0),) * 4`` gives the degenerate capture, four
+    fronto-parallel boards, on which neither Sx nor My is observable."""
     cam = rig.ir_camera
     x0, x1, _, _ = board.extent_m()
     dist = cam.fx_px * (x1 - x0) / (fill * cam.width_px)
-    combos = [(tilt_deg, tilt_deg), (-tilt_deg, -tilt_deg), (tilt_deg, -tilt_deg), (-tilt_deg, tilt_deg),
-              (tilt_deg, 0.0), (0.0, tilt_deg)]
     out = []
     cams = [(cam, np.eye(3), np.zeros(3))]
-    for k, (pitch, yaw) in enumerate(combos):
-        if upright:
-            pitch, yaw = 0.0, 0.0
-        for d in (dist, dist * 1.1, dist * 1.25, dist * 1.4):
-            pose = board_pose(board, distance_m=d + 0.03 * k, yaw_deg=yaw, pitch_deg=pitch,
-                              roll_deg=0.0)
+    for k, (pitch, yaw) in enumerate(tilts):
+        for f in (1.0, 1.1, 1.25, 1.4, 1.6):
+            pose = board_pose(board, distance_m=dist * f + 0.03 * k, yaw_deg=yaw, pitch_deg=pitch)
             if _visible(board, pose, cams, 4.0):
                 out.append(pose)
                 break
@@ -248,23 +267,12 @@ class StripePattern:
     """Bright fraction of a period."""
     phase_alpha: float = 0.013
     """α of a dark→bright boundary."""
-    edge_alpha: float = 0.002
-    """Width of the soft edge, in α."""
+    edge_alpha: float = 0.004
+    """Width of the soft edge (penumbra of the bulb), in α."""
     dark_level: float = 0.06
     """Relative brightness of a dark stripe."""
     brightness: float = 0.75
     """Irradiance of a bright stripe at 1.5 m, relative to the ambient light of board captures."""
-
-    def level(self, alpha: np.ndarray) -> np.ndarray:
-        """Relative transmission (dark_level..1) at α."""
-        p = self.period_alpha
-        phi = np.mod(alpha - self.phase_alpha, p)  # 0 ≤ φ < p; bright for φ < duty·p
-        w = self.duty * p
-        inside = np.minimum(phi, w - phi)
-        outside = -np.minimum(phi - w, p - phi)
-        dist = np.where(phi < w, inside, outside)
-        soft = np.clip(dist / self.edge_alpha + 0.5, 0.0, 1.0)
-        return self.dark_level + (1.0 - self.dark_level) * soft
 
 
 @dataclass(frozen=True)
@@ -273,14 +281,10 @@ class LaserLine:
 
     width_beta: float = 0.012
     """Full width of the band, in β (≈ 7 px at a 580 px focal length)."""
-    edge_beta: float = 0.002
+    edge_beta: float = 0.003
     """Width of the band's soft edges, in β."""
     brightness: float = 0.9
     """Irradiance of the band, relative to the ambient light of board captures."""
-
-    def level(self, beta_p: np.ndarray, beta: float) -> np.ndarray:
-        dist = 0.5 * self.width_beta - np.abs(beta_p - beta)
-        return np.clip(dist / self.edge_beta + 0.5, 0.0, 1.0)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -313,7 +317,7 @@ def _rays(cam: Camera, ss: int) -> np.ndarray:
 def render_view(cam: Camera, board: Board, pose: BoardPose, *,
                 cam_R: np.ndarray | None = None, cam_t: np.ndarray | None = None,
                 lights: tuple[float, StripePattern, float, LaserLine, float] | None = None,
-                wall_z_m: float = 3.0, supersample: int = 3, ambient_dn: float = 200.0,
+                wall_z_m: float = 3.0, supersample: int = 2, ambient_dn: float = 200.0,
                 ambient_in_lights: float = 0.03, noise_dn: float = 1.0, blur_px: float = 0.0,
                 rgb: bool = False, rng: np.random.Generator | None = None) -> np.ndarray:
     """Render one camera's 8-bit image of the board.
@@ -368,7 +372,8 @@ def render_view(cam: Camera, board: Board, pose: BoardPose, *,
         light = np.array([1.0, sx_m, st.period_alpha, st.duty, st.phase_alpha, st.edge_alpha,
                           st.dark_level, st.brightness, my_m, beta if on else 0.0,
                           la.width_beta, la.edge_beta, la.brightness if on else 0.0])
-    img = _shade(xy, ss, geo, light, ambient_in_lights, _BLACK, _WHITE, _WALL) * ambient_dn
+    step = np.array([1.0 / (cam.fx_px * ss), 1.0 / (cam.fy_px * ss)])
+    img = _shade(xy, ss, step, geo, light, ambient_in_lights, _BLACK, _WHITE, _WALL) * ambient_dn
     if blur_px > 0:
         img = cv2.GaussianBlur(img, (0, 0), blur_px)
     if rgb:
@@ -378,18 +383,63 @@ def render_view(cam: Camera, board: Board, pose: BoardPose, *,
 
 
 @numba.njit(cache=True)
-def _smooth_box(dist: float, edge: float) -> float:
-    return min(max(dist / edge + 0.5, 0.0), 1.0)
+def _ramp(dist: float, width: float) -> float:
+    """A unit step at dist = 0 seen through a box filter of the given width (both in one unit)."""
+    if width <= 0.0:
+        return 1.0 if dist >= 0.0 else 0.0
+    return min(max(dist / width + 0.5, 0.0), 1.0)
 
 
 @numba.njit(cache=True)
-def _shade(xy, ss, geo, light, ambient_in_lights, black, white, wall):
+def _cell_values(c: float, cols: float) -> tuple[float, float]:
+    """(inside, inside·(−1)^i) of the board cell floor(X/s) = c (square i = c + 1)."""
+    if c < -1.0 or c > cols - 1.0:
+        return 0.0, 0.0
+    return 1.0, (1.0 if int(c + 1.0) % 2 == 0 else -1.0)
+
+
+@numba.njit(cache=True)
+def _axis_terms(x: float, s: float, cols: float, w: float) -> tuple[float, float]:
+    """Box-filtered (width w) in-squares indicator a and signed parity b along one board axis.
+
+    The chessboard's black fraction is (a_X·a_Y + b_X·b_Y) / 2: 1 in a square with i + j even,
+    0 in the others and outside the squares, and the box filter of the step at every boundary —
+    an anti-aliasing that is symmetric about the true edge, so that it moves no edge or corner.
+    """
+    q = x / s
+    c = math.floor(q)
+    f = q - c
+    a0, b0 = _cell_values(c, cols)
+    if f < 0.5:
+        a1, b1 = _cell_values(c - 1.0, cols)
+        d = f * s
+    else:
+        a1, b1 = _cell_values(c + 1.0, cols)
+        d = (1.0 - f) * s
+    wo = 0.5 + min(0.5, d / w) if w > 0.0 else 1.0
+    return wo * a0 + (1.0 - wo) * a1, wo * b0 + (1.0 - wo) * b1
+
+
+@numba.njit(cache=True)
+def _stripe_level(alpha, phase, per, duty, width, dark):
+    phi = alpha - phase - per * math.floor((alpha - phase) / per)
+    w = duty * per
+    if phi < w:
+        dist = min(phi, w - phi)
+    else:
+        dist = -min(phi - w, per - phi)
+    return dark + (1.0 - dark) * _ramp(dist, width)
+
+
+@numba.njit(cache=True)
+def _shade(xy, ss, step, geo, light, ambient_in_lights, black, white, wall):
     """Mean of albedo × irradiance over each pixel's ss×ss samples; see :func:`render_view`.
 
-    ``geo`` packs the camera centre o (3) and ray rotation A (3×3, direction = A·(xn, yn, 1)) in
-    IR coordinates, the board plane n (3), d, the board pose R (3×3) and t (3), its printed extent
-    (x0, x1, y0, y1), square, cols, rows, and the wall's z. ``light`` packs the lights capture's
-    parameters (all zero for an ambient capture).
+    ``step`` is the sample spacing in normalised image coordinates (1/(fx·ss), 1/(fy·ss)), the
+    width of each sample's box filter. ``geo`` packs the camera centre o (3) and ray rotation A
+    (3×3, direction = A·(xn, yn, 1)) in IR coordinates, the board plane n (3), d, the board pose
+    R (3×3) and t (3), its printed extent (x0, x1, y0, y1), square, cols, rows, and the wall's
+    z. ``light`` packs the lights capture's parameters (all zero for an ambient capture).
     """
     o = geo[0:3]
     A = geo[3:12].reshape(3, 3)
@@ -402,62 +452,83 @@ def _shade(xy, ss, geo, light, ambient_in_lights, black, white, wall):
         light[0], light[1], light[2], light[3], light[4], light[5], light[6], light[7], light[8],
         light[9], light[10], light[11], light[12])
     no = nb[0] * o[0] + nb[1] * o[1] + nb[2] * o[2] + dpl
+    nA0 = nb[0] * A[0, 0] + nb[1] * A[1, 0] + nb[2] * A[2, 0]
+    nA1 = nb[0] * A[0, 1] + nb[1] * A[1, 1] + nb[2] * A[2, 1]
     Hs, Ws = xy.shape[0], xy.shape[1]
     H, W = Hs // ss, Ws // ss
     out = np.zeros((H, W))
     inv = 1.0 / (ss * ss)
+    Pb = np.zeros(3)
+    Pw = np.zeros(3)
+    dPu = np.zeros(3)
+    dPv = np.zeros(3)
     for r in range(Hs):
         for c in range(Ws):
             xn, yn = xy[r, c, 0], xy[r, c, 1]
             dx = A[0, 0] * xn + A[0, 1] * yn + A[0, 2]
             dy = A[1, 0] * xn + A[1, 1] * yn + A[1, 2]
             dz = A[2, 0] * xn + A[2, 1] * yn + A[2, 2]
-            den = nb[0] * dx + nb[1] * dy + nb[2] * dz
-            on = False
-            lam = 0.0
-            alb = wall
-            if den > 0.0:  # n points away from the camera: the printed face is hit from the front
-                lam = -no / den
-                if lam > 0.0:
-                    px, py, pz = o[0] + lam * dx - t[0], o[1] + lam * dy - t[1], o[2] + lam * dz - t[2]
-                    bx = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
-                    by = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
-                    if x0 <= bx <= x1 and y0 <= by <= y1:
-                        on = True
-                        i = math.floor(bx / sq) + 1.0
-                        j = math.floor(by / sq) + 1.0
-                        alb = white
-                        if 0.0 <= i <= cols and 0.0 <= j <= rows and (int(i + j) % 2) == 0:
-                            alb = black
-            if not on:
-                lam = (wall_z - o[2]) / dz
-            Px, Py, Pz = o[0] + lam * dx, o[1] + lam * dy, o[2] + lam * dz
-            if not on:
-                alb = wall * (1.0 + 0.05 * Px - 0.03 * Py)
             amb = 1.0 - 0.25 * (xn * xn + yn * yn)  # room light falls off across the view
-            if lit == 0.0:
-                E = amb
-            else:
-                tx, ty, tz = sx - Px, -Py, -Pz  # towards S = (Sx, 0, 0)
-                d2 = tx * tx + ty * ty + tz * tz
-                if on:
-                    ci = -(tx * nb[0] + ty * nb[1] + tz * nb[2]) / math.sqrt(d2)
+            # -- the board: coverage and albedo, box-filtered analytically over the sample
+            cov = 0.0
+            alb_b = white
+            den = nb[0] * dx + nb[1] * dy + nb[2] * dz
+            lam = -no / den if den != 0.0 else -1.0
+            if den > 0.0 and lam > 0.0:  # n points away from the camera: the face is hit from the front
+                Pb[0], Pb[1], Pb[2] = o[0] + lam * dx, o[1] + lam * dy, o[2] + lam * dz
+                # dP per sample step along u and v (P = λ·d with λ = −no / (n·d))
+                for k in range(3):
+                    dPu[k] = (-lam * nA0 / den * (A[k, 0] * xn + A[k, 1] * yn + A[k, 2]) + lam * A[k, 0]) * step[0]
+                    dPv[k] = (-lam * nA1 / den * (A[k, 0] * xn + A[k, 1] * yn + A[k, 2]) + lam * A[k, 1]) * step[1]
+                rx, ry, rz = Pb[0] - t[0], Pb[1] - t[1], Pb[2] - t[2]
+                bx = R[0, 0] * rx + R[1, 0] * ry + R[2, 0] * rz
+                by = R[0, 1] * rx + R[1, 1] * ry + R[2, 1] * rz
+                wx = (abs(R[0, 0] * dPu[0] + R[1, 0] * dPu[1] + R[2, 0] * dPu[2])
+                      + abs(R[0, 0] * dPv[0] + R[1, 0] * dPv[1] + R[2, 0] * dPv[2]))
+                wy = (abs(R[0, 1] * dPu[0] + R[1, 1] * dPu[1] + R[2, 1] * dPu[2])
+                      + abs(R[0, 1] * dPv[0] + R[1, 1] * dPv[1] + R[2, 1] * dPv[2]))
+                cov = _ramp(min(bx - x0, x1 - bx), wx) * _ramp(min(by - y0, y1 - by), wy)
+                if cov > 0.0:
+                    ax, bxs = _axis_terms(bx, sq, cols, wx)
+                    ay, bys = _axis_terms(by, sq, rows, wy)
+                    alb_b = white - (white - black) * 0.5 * (ax * ay + bxs * bys)
+            # -- the wall
+            lam_w = (wall_z - o[2]) / dz
+            Pw[0], Pw[1], Pw[2] = o[0] + lam_w * dx, o[1] + lam_w * dy, o[2] + lam_w * dz
+            alb_w = wall * (1.0 + 0.05 * Pw[0] - 0.03 * Pw[1])
+            # -- irradiance
+            val = 0.0
+            for surf in range(2):
+                wgt = cov if surf == 0 else 1.0 - cov
+                if wgt <= 0.0:
+                    continue
+                P = Pb if surf == 0 else Pw
+                alb = alb_b if surf == 0 else alb_w
+                if lit == 0.0:
+                    E = amb
                 else:
-                    ci = -tz / math.sqrt(d2)
-                ci = min(max(ci, 0.0), 1.0)
-                alpha = tx / Pz  # Eq. 4
-                phi = alpha - phase - per * math.floor((alpha - phase) / per)
-                w = duty * per
-                if phi < w:
-                    dist = min(phi, w - phi)
-                else:
-                    dist = -min(phi - w, per - phi)
-                level = dark + (1.0 - dark) * _smooth_box(dist, s_edge)
-                E = s_bright * level * ci * (2.25 / d2) + ambient_in_lights * amb
-                if l_bright > 0.0:
-                    bp = (Py - my) / Pz
-                    E += l_bright * _smooth_box(0.5 * l_width - abs(bp - beta), l_edge)
-            out[r // ss, c // ss] += alb * E * inv
+                    tx, ty, tz = sx - P[0], -P[1], -P[2]  # towards S = (Sx, 0, 0)
+                    d2 = tx * tx + ty * ty + tz * tz
+                    if surf == 0:
+                        ci = -(tx * nb[0] + ty * nb[1] + tz * nb[2]) / math.sqrt(d2)
+                    else:
+                        ci = -tz / math.sqrt(d2)
+                    ci = min(max(ci, 0.0), 1.0)
+                    alpha = tx / P[2]  # Eq. 4
+                    bp = (P[1] - my) / P[2]
+                    wa, wb = s_edge, l_edge
+                    if surf == 0:  # widen the soft edges by the sample's footprint in α and β
+                        fa = (abs(-dPu[0] * P[2] - tx * dPu[2]) + abs(-dPv[0] * P[2] - tx * dPv[2])) / (P[2] * P[2])
+                        fb = (abs(dPu[1] * P[2] - (P[1] - my) * dPu[2])
+                              + abs(dPv[1] * P[2] - (P[1] - my) * dPv[2])) / (P[2] * P[2])
+                        wa = math.sqrt(wa * wa + fa * fa)
+                        wb = math.sqrt(wb * wb + fb * fb)
+                    E = s_bright * _stripe_level(alpha, phase, per, duty, wa, dark) * ci * (2.25 / d2)
+                    E += ambient_in_lights * amb
+                    if l_bright > 0.0:
+                        E += l_bright * _ramp(0.5 * l_width - abs(bp - beta), wb)
+                val += wgt * alb * E
+            out[r // ss, c // ss] += val * inv
     return out
 
 
@@ -481,7 +552,7 @@ class SimCaptures:
 def render_captures(rig: Rig, board: Board = DEFAULT_BOARD, *, n_intrinsics: int = 12,
                     n_stereo: int = 8, n_strip: int = 2, frames_per_pose: int = 3,
                     stripes: StripePattern = StripePattern(), laser: LaserLine = LaserLine(),
-                    upright_lights: bool = False, noise_dn: float = 1.0, supersample: int = 3,
+                    light_tilts: tuple[tuple[float, float], ...] = LIGHT_TILTS, noise_dn: float = 1.0, blur_px: float = 0.6, supersample: int = 2,
                     strip_columns_known: bool = True, seed: int = 0) -> SimCaptures:
     """Render a complete calibration capture set (see docs/calibration.md) from a known rig.
 
@@ -500,10 +571,12 @@ def render_captures(rig: Rig, board: Board = DEFAULT_BOARD, *, n_intrinsics: int
         Lights frames per lights pose, each with the laser at another β.
     stripes, laser : StripePattern, LaserLine
         The IR lights' appearance.
-    upright_lights : bool
-        Fronto-parallel lights poses (a degenerate capture, for testing the error path).
+    light_tilts : tuple of (pitch_deg, yaw_deg)
+        The lights poses (:func:`light_poses`); all zero gives the degenerate capture.
     noise_dn : float
         Image noise, digital numbers.
+    blur_px : float
+        Sigma of the lens' blur, pixels.
     supersample : int
         Anti-aliasing samples per pixel side.
     strip_columns_known : bool
@@ -515,7 +588,7 @@ def render_captures(rig: Rig, board: Board = DEFAULT_BOARD, *, n_intrinsics: int
     ir, vis = rig.ir_camera, rig.vis_camera
     out = SimCaptures(captures=CaptureSet(board=board), rig=rig)
     cs = out.captures
-    kw = dict(noise_dn=noise_dn, supersample=supersample, rng=rng)
+    kw = dict(noise_dn=noise_dn, blur_px=blur_px, supersample=supersample, rng=rng)
 
     for k, pose in enumerate(random_poses(board, rig, n_intrinsics, rng, cameras=("ir",))):
         name = f"{k:03d}"
@@ -535,23 +608,21 @@ def render_captures(rig: Rig, board: Board = DEFAULT_BOARD, *, n_intrinsics: int
         name = f"{k:03d}"
         cs.strip[name] = render_view(ir, board, pose, **kw)
         out.poses[f"strip/{name}"] = pose
-    for k, pose in enumerate(light_poses(board, rig, upright=upright_lights)):
+    for k, pose in enumerate(light_poses(board, rig, tilts=light_tilts)):
         pname = f"pose{k:02d}"
         lp = LightPose(board_image=render_view(ir, board, pose, **kw))
-        # β through the board's centre, then spread over its middle half.
         x0, x1, y0, y1 = board.extent_m()
-        c = pose.R @ np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0]) + pose.t
         top = pose.R @ np.array([(x0 + x1) / 2, y0, 0.0]) + pose.t
         bot = pose.R @ np.array([(x0 + x1) / 2, y1, 0.0]) + pose.t
         b_top = (top[1] - rig.my_m) / top[2]
         b_bot = (bot[1] - rig.my_m) / bot[2]
         for f, q in enumerate(np.linspace(0.25, 0.75, frames_per_pose) if frames_per_pose > 1 else [0.5]):
+            # β through the board's middle half, a little off the even spacing
             beta = float(b_top + q * (b_bot - b_top) + rng.uniform(-0.01, 0.01) * (b_bot - b_top))
             name = f"lit_{f:03d}"
             lp.lit_images[name] = render_view(ir, board, pose,
                                               lights=(rig.sx_m, stripes, rig.my_m, laser, beta), **kw)
             out.betas[f"lights/{pname}/{name}"] = beta
-        del c
         cs.lights[pname] = lp
         out.poses[f"lights/{pname}"] = pose
     if strip_columns_known:
