@@ -468,3 +468,131 @@ def headline(metrics: dict) -> list[str]:
         lines.append(f"{sec}.{key:<22} {v:10.4f}{unit}   goal {'≥' if kind == 'min' else '≤'} {goal:g}{unit}   "
                      f"{'ok' if ok else 'MISSED'}")
     return lines
+
+
+# ----------------------------------------------------------------------------------------------
+# Truth-derived depth lines (the input of the VIS stage, as a perfect IR stage would hand it)
+# ----------------------------------------------------------------------------------------------
+
+
+def true_line_samples(depth_m: np.ndarray, rays: np.ndarray, sx_m: float, alphas: np.ndarray,
+                      polarities: np.ndarray, my_m: float, beta: float, *,
+                      stripe_lit: np.ndarray | None = None, laser_lit: np.ndarray | None = None,
+                      mask: np.ndarray | None = None, hline_on_mask: bool = True):
+    """Stripe-edge and laser-line pixels of an IR frame with their true depth.
+
+    The V-line pixels are :func:`true_vedges` on ``mask`` (the true foreground), the H-line
+    pixels :func:`true_hline_rows`, optionally kept on ``mask`` only; each gets the true depth
+    at its sub-pixel position (linear between the two pixels it lies between, which are one
+    continuous surface by construction).
+
+    Returns
+    -------
+    rows : ndarray (N,) float64
+        Image row (integral for V-line pixels, sub-pixel for H-line pixels).
+    cols_px : ndarray (N,) float64
+        Image column (sub-pixel for V-line pixels, integral for H-line pixels).
+    depth_m : ndarray (N,) float64
+        True depth z along the IR camera's axis, metres.
+    alpha : ndarray (N,) float64
+        α of the V-plane of each V-line pixel (Eq. 1–3); NaN for H-line pixels.
+    """
+    z = np.asarray(depth_m, dtype=np.float64)
+    H, W = z.shape
+    r, c, a, _, on = true_vedges(z, rays, sx_m, alphas, polarities, stripe_lit, mask)
+    r, c, a = r[on], c[on], a[on]
+    c0 = np.clip(np.floor(c).astype(np.int64), 0, W - 1)
+    c1 = np.minimum(c0 + 1, W - 1)
+    f = c - c0
+    zv = z[r, c0] * (1.0 - f) + z[r, c1] * f
+    hr = np.full(W, np.nan) if not np.isfinite(beta) else \
+        true_hline_rows(z, rays, my_m, float(beta), laser_lit)
+    hc = np.flatnonzero(np.isfinite(hr))
+    hrow = hr[hc]
+    r0 = np.clip(np.floor(hrow).astype(np.int64), 0, H - 1)
+    r1 = np.minimum(r0 + 1, H - 1)
+    g = hrow - r0
+    zh = z[r0, hc] * (1.0 - g) + z[r1, hc] * g
+    if mask is not None and hline_on_mask:
+        keep = np.asarray(mask, bool)[np.clip(np.rint(hrow).astype(np.int64), 0, H - 1), hc]
+        hc, hrow, zh = hc[keep], hrow[keep], zh[keep]
+    ok_v, ok_h = zv > 0, zh > 0
+    return (np.concatenate([r[ok_v].astype(np.float64), hrow[ok_h]]),
+            np.concatenate([c[ok_v], hc[ok_h].astype(np.float64)]),
+            np.concatenate([zv[ok_v], zh[ok_h]]),
+            np.concatenate([a[ok_v], np.full(int(ok_h.sum()), np.nan)]))
+
+
+def vline_mixing_metrics(rows, cols_px, start, true_mask, *, tol_px: int = 2,
+                         min_pixels: int = 3) -> dict:
+    """Segments that join the true foreground and the background (should be none).
+
+    A segment is *mixed* when at least ``min_pixels`` of its pixels lie on ``true_mask`` and at
+    least ``min_pixels`` lie farther than ``tol_px`` from it (outside the mask dilated by a
+    (2·tol_px + 1)² square), so that a pixel or two on the outline do not count.
+
+    Parameters
+    ----------
+    rows, cols_px, start : ndarray
+        The segments, as the fields of :class:`irdepth.types.VLines` (pixels grouped by
+        segment, ``start`` (S + 1,) the offsets).
+    true_mask : ndarray (H, W) bool
+        The true foreground.
+
+    Returns
+    -------
+    dict
+        ``n_segments``, ``n_mixed``, ``mixed_fraction`` (of the segments).
+    """
+    import cv2
+
+    m = np.asarray(true_mask, bool)
+    H, W = m.shape
+    k = 2 * int(tol_px) + 1
+    near = cv2.dilate(m.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+    r = np.asarray(rows, np.int64)
+    c = np.clip(np.rint(np.asarray(cols_px, np.float64)).astype(np.int64), 0, W - 1)
+    st = np.asarray(start, np.int64)
+    n = len(st) - 1
+    if n <= 0:
+        return dict(n_segments=0, n_mixed=0, mixed_fraction=0.0)
+    seg = np.repeat(np.arange(n), np.diff(st))
+    on = np.bincount(seg, weights=m[r, c], minlength=n)
+    off = np.bincount(seg, weights=~near[r, c], minlength=n)
+    mixed = int(((on >= min_pixels) & (off >= min_pixels)).sum())
+    return dict(n_segments=int(n), n_mixed=mixed, mixed_fraction=mixed / n)
+
+
+def silhouette_shadow_metrics(mask: np.ndarray, true_mask: np.ndarray,
+                              stripe_lit: np.ndarray) -> dict:
+    """How much of a silhouette is not the subject, split into cast shadow and the rest.
+
+    Parameters
+    ----------
+    mask : ndarray (H, W) or (N, H, W) bool
+        The silhouette(s).
+    true_mask : ndarray, same shape, bool
+        The true foreground.
+    stripe_lit : ndarray, same shape, bool
+        Pixels that see the stripe light (``gt/ir_stripe_lit``); a silhouette pixel off the
+        subject that does not see it is in the subject's cast shadow.
+
+    Returns
+    -------
+    dict
+        ``not_subject_fraction`` (of the silhouette's pixels: 1 − precision),
+        ``shadow_fraction`` (off the subject, unlit), ``other_fraction`` (off the subject, lit),
+        ``shadow_to_subject`` (shadow pixels per true foreground pixel).
+    """
+    a = np.asarray(mask, bool)
+    t = np.asarray(true_mask, bool)
+    lit = np.asarray(stripe_lit, bool)
+    n = int(a.sum())
+    off = a & ~t
+    shadow = int((off & ~lit).sum())
+    other = int((off & lit).sum())
+    nt = int(t.sum())
+    return dict(not_subject_fraction=(shadow + other) / n if n else 0.0,
+                shadow_fraction=shadow / n if n else 0.0,
+                other_fraction=other / n if n else 0.0,
+                shadow_to_subject=shadow / nt if nt else float("nan"))

@@ -183,7 +183,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                 vmask = vis_silhouette(rgb, bg_vis, sparse_depth_m=sp, remove_shadow=config.remove_shadow)
             with timer("densify"):
                 kw = {} if config.densify_method is None else {"method": config.densify_method}
-                dense = densify(sp, vmask, rgb=rgb, confidence=spc, **kw)
+                dense = densify(sp, vmask, rgb=rgb, confidence=spc, focal_px=rig.vis_camera.fx_px, **kw)
             with timer("write"):
                 out.write_depth(k, dense)
                 out.write_vis_mask(k, vmask)

@@ -18,7 +18,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--rig", default=None, help="use this rig.toml instead of the recording's (e.g. a calibrated one)")
     p.add_argument("--frames", default=None, help="IR frame range A:B (Python slice, B exclusive)")
     p.add_argument("--causal", action="store_true", help="live mode: use only past frames")
-    p.add_argument("--densify", default=None, help="interpolator (see irdepth.densify.INTERPOLATORS)")
+    p.add_argument("--densify", default=None, help="interpolator (guided, membrane, rowwise; default guided)")
     p.add_argument("--keep-shadow", action="store_true", help="do not remove the cast shadow from the VIS silhouette")
     p.add_argument("--no-catalogue", action="store_true", help="switch off the learned V-plane catalogue")
     p.add_argument("--no-sweep-prediction", action="store_true", help="switch off β prediction when the strip is hidden")
@@ -63,7 +63,7 @@ def config_from_args(args):
         changes["sweep_prediction"] = False
     ic = dataclasses.replace(ic, **changes)
     if args.densify is not None:
-        from irdepth.densify import INTERPOLATORS
+        from irdepth.densify import DENSIFY_METHODS as INTERPOLATORS
 
         if args.densify not in INTERPOLATORS:
             raise InputError(f"--densify: unknown interpolator {args.densify!r}; known: {', '.join(INTERPOLATORS)}")

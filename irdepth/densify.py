@@ -1,0 +1,790 @@
+"""Dense depth inside the VIS silhouette from the projected depth lines (paper Section IV, step 3).
+
+The projected lines (:func:`irdepth.project.project_lines_to_vis`) are nearly vertical and about
+half a stripe period apart, so the gaps to fill are mostly horizontal. The depth must fill the
+silhouette to its boundary and must not bleed across the boundary or across depth edges (an
+arm in front of the torso).
+
+Interpolators, by name (:data:`DENSIFY_METHODS`; :func:`densify` fails loudly on another name):
+
+``rowwise``
+    Per image row, per run of silhouette pixels: linear between neighbouring samples; two
+    neighbours whose depths differ by more than ``max_jump_m`` (plus ``max_slope`` per pixel of
+    gap) are not joined (a depth edge) — each side keeps its own surface up to the split, the
+    strongest colour edge between them when ``rgb`` is given, else the midpoint. From a surface
+    piece's outermost sample to its bound the depth is extrapolated; where the bound is an
+    occluding contour (the silhouette's edge, the near side of a depth edge) the surface turns
+    away from the camera, and a circle tangent to the viewing ray there, through the two
+    outermost samples, gives the depth (``focal_px`` gives the metric scale it needs). Runs
+    whose line dropped out are then filled along the columns from the rows above and below;
+    what is left (regions the stripe light does not reach) from the filled pixels beside it.
+``membrane``
+    A membrane (Laplace) solve: minimise Σ w_p (z_p − d_p)² + μ Σ (z_p − r_p)² +
+    λ Σ c_pq (z_p − z_q)² over 4-neighbour pairs of silhouette pixels, the samples d_p soft
+    constraints weighted by their confidence, r the ``rowwise`` result as a weak prior (it keeps
+    the contour profile); c_pq is 1 along rows, ``vertical_weight`` along columns and 0 across
+    the depth edges the row pass found. Matrix-free conjugate gradients from r. Evens out noise
+    and drop-outs that the row pass leaves as streaks.
+``guided`` (default when ``rgb`` is given)
+    ``membrane`` with colour-guided pair weights c_pq · exp(−‖I_p − I_q‖² / (2 σ_c²)), so that
+    the membrane does not smooth across colour edges. Needs ``rgb``.
+
+Measured on simulated sequences with truth-derived lines (``bench/bench_dense.py``), ``guided``
+and ``membrane`` have the lowest 90th-percentile error, ``rowwise`` is about twice as fast.
+
+Before interpolating, a robust filter (:func:`filter_lines`) drops samples that disagree with
+the median of their own line (the samples above and below them) by more than ``outlier_m``.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numba
+import numpy as np
+
+from irdepth.errors import InputError
+from irdepth.project import line_spacing_px
+
+__all__ = ["densify", "DENSIFY_METHODS", "DEFAULT_METHOD", "densify_rowwise", "densify_membrane",
+           "densify_guided", "filter_lines"]
+
+DEFAULT_METHOD = "guided"
+"""The interpolator :func:`densify` uses when given the colour frame (``membrane`` without it)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Compiled kernels
+# ----------------------------------------------------------------------------------------------
+
+# Extrapolation modes of the row kernel
+_NONE, _NEAREST, _LINEAR, _CONTOUR = -1, 0, 1, 2
+
+
+@numba.njit(cache=True, nogil=True)
+def _end_profile(out, i, c_out, z_out, c_in, z_in, c_end, step, mode, max_px, max_extrap_m,
+                 fx_px, min_contour_slope):
+    """Fill row i from the outermost sample (c_out, z_out) of a surface piece to its bound c_end.
+
+    (c_in, z_in) is the piece's next sample inwards (c_in < 0: none); ``step`` is +1 going
+    right, −1 going left. ``mode``: _NONE fills nothing, _NEAREST holds z_out, _LINEAR
+    continues the slope of the two outermost samples (the change clamped to ±max_extrap_m),
+    _CONTOUR fits an occluding contour (else falls back to _LINEAR). A bound farther than
+    ``max_px`` (> 0) pixels is not reached: only max_px pixels are filled, and not as a contour.
+    """
+    n_px = (c_end - c_out) * step
+    if n_px <= 0 or mode == _NONE:
+        return
+    if max_px > 0 and n_px > max_px:
+        n_px = max_px
+        if mode == _CONTOUR:
+            mode = _LINEAR
+    if mode == _CONTOUR and c_in >= 0 and fx_px > 0:
+        # Occluding contour: the surface turns away and is tangent to the viewing ray half a
+        # pixel beyond the bound. A circle in the row's (x, z) plane, tangent there, through
+        # the two outermost samples: with d the distance to the contour and y = z − z_out,
+        # d² − 2Rd + (y − f)² = 0 at both samples gives a quadratic in f = z_contour − z_out.
+        s_m = z_out / fx_px                       # metres per pixel at this depth
+        gap = (c_out - c_in) * step
+        d2 = (n_px + 0.5) * s_m
+        d1 = d2 + gap * s_m
+        y1 = z_in - z_out                         # < 0 where the surface recedes outwards
+        if -y1 >= min_contour_slope * (d1 - d2):
+            qa = d2 - d1
+            qb = -2.0 * d2 * y1
+            qc = d1 * d2 * (d1 - d2) + d2 * y1 * y1
+            disc = qb * qb - 4.0 * qa * qc
+            if disc >= 0.0:
+                r1 = (-qb + np.sqrt(disc)) / (2.0 * qa)
+                r2 = (-qb - np.sqrt(disc)) / (2.0 * qa)
+                f = -1.0
+                if r1 >= 0.0:
+                    f = r1
+                if r2 >= 0.0 and (f < 0.0 or r2 < f):
+                    f = r2
+                if 0.0 <= f <= max_extrap_m:
+                    e = z_out + f
+                    R = (d2 * d2 + f * f) / (2.0 * d2)
+                    for k in range(1, n_px + 1):
+                        d = (n_px + 0.5 - k) * s_m
+                        q = 2.0 * R * d - d * d
+                        out[i, c_out + step * k] = e - np.sqrt(q if q > 0.0 else 0.0)
+                    return
+    sl = 0.0
+    if mode >= _LINEAR and c_in >= 0:
+        sl = (z_out - z_in) / ((c_out - c_in) * step)
+    for k in range(1, n_px + 1):
+        e = sl * k
+        if e > max_extrap_m:
+            e = max_extrap_m
+        elif e < -max_extrap_m:
+            e = -max_extrap_m
+        out[i, c_out + step * k] = z_out + e
+
+
+@numba.njit(cache=True, nogil=True)
+def _cylinder(out, i, lo, hi, c0, z0, fx_px, max_extrap_m):
+    """One sample on a piece bounded by contours on both sides (a limb crossed by one line):
+    a cylinder whose contours are the piece's ends, through the sample."""
+    s_m = z0 / fx_px
+    R = 0.5 * (hi - lo + 1) * s_m
+    uc = 0.5 * (lo + hi)
+    q0 = R * R - ((c0 - uc) * s_m) ** 2
+    p0 = np.sqrt(q0 if q0 > 0.0 else 0.0)
+    for j in range(lo, hi + 1):
+        q = R * R - ((j - uc) * s_m) ** 2
+        rise = p0 - np.sqrt(q if q > 0.0 else 0.0)
+        out[i, j] = z0 + (rise if rise < max_extrap_m else max_extrap_m)
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap, max_px, max_gap,
+              max_extrap_m, fx_px, min_contour_slope, max_cylinder_m):
+    """Fill out[i, lo:hi+1], one run of silhouette pixels, from its samples (columns c, sorted).
+
+    The samples fall into surface pieces where neighbours differ by more than the jump test
+    (or are more than ``max_gap`` > 0 apart); inside a piece the depth is linear between
+    samples; each piece is extrapolated (mode ``extrap``, at most ``max_px`` > 0 pixels) to its
+    bounds: the run's ends, or the split between two pieces (if ``rgb`` is not empty, the
+    column of the largest colour step ‖I(u) − I(u − 1)‖² summed over ``edge_rows`` rows above
+    and below, else the midpoint; two pieces too far apart are not extended towards each
+    other). Run ends away from the image border, and the nearer side of a
+    split, are occluding contours (mode _CONTOUR if ``extrap`` is _CONTOUR).
+    """
+    n = len(c)
+    w = out.shape[1]
+    cont = extrap                                      # mode at an occluding contour
+    flat = extrap if extrap < _CONTOUR else _LINEAR    # elsewhere (image border, far side)
+    left_bound = lo
+    left_mode = cont if lo > 0 else flat
+    k = 0
+    while k < n:
+        s = k
+        while k + 1 < n and (max_gap <= 0 or c[k + 1] - c[k] <= max_gap) and \
+                abs(z[k + 1] - z[k]) <= max_jump + max_slope * (c[k + 1] - c[k]):
+            c0, c1 = c[k], c[k + 1]
+            for j in range(c0, c1):
+                out[i, j] = z[k] + (j - c0) / (c1 - c0) * (z[k + 1] - z[k])
+            k += 1
+        e = k
+        out[i, c[e]] = z[e]
+        # This piece's right bound, and the next piece's left bound
+        if e == n - 1:
+            right_bound = hi
+            right_mode = cont if hi < w - 1 else flat
+            next_bound, next_mode = hi + 1, flat
+        elif max_gap > 0 and c[e + 1] - c[e] > max_gap:
+            right_bound, right_mode = c[e], _NONE
+            next_bound, next_mode = c[e + 1], _NONE
+        else:
+            # Depth edge: split at the strongest colour edge, or the midpoint
+            c0, c1 = c[e], c[e + 1]
+            split = (c0 + c1 + 1) // 2
+            if rgb.shape[0] > 0 and c1 - c0 > 1:
+                best = -1.0
+                h = rgb.shape[0]
+                for j in range(c0 + 1, c1 + 1):
+                    g = 0.0
+                    for a in range(max(0, i - edge_rows), min(h, i + edge_rows + 1)):
+                        for ch in range(3):
+                            dv = float(rgb[a, j, ch]) - float(rgb[a, j - 1, ch])
+                            g += dv * dv
+                    if g > best:
+                        best = g
+                        split = j
+            right_bound = split - 1
+            right_mode = cont if z[e] < z[e + 1] else flat
+            next_bound = split
+            next_mode = cont if z[e + 1] < z[e] else flat
+        if (s == e and cont == _CONTOUR and left_mode == _CONTOUR and right_mode == _CONTOUR
+                and fx_px > 0 and (right_bound - left_bound + 1) * z[s] / fx_px <= max_cylinder_m
+                and (max_px <= 0 or max(c[s] - left_bound, right_bound - c[s]) <= max_px)):
+            _cylinder(out, i, left_bound, right_bound, c[s], z[s], fx_px, max_extrap_m)
+        else:
+            ci = c[s + 1] if e > s else -1
+            zi = z[s + 1] if e > s else 0.0
+            _end_profile(out, i, c[s], z[s], ci, zi, left_bound, -1, left_mode, max_px,
+                         max_extrap_m, fx_px, min_contour_slope)
+            ci = c[e - 1] if e > s else -1
+            zi = z[e - 1] if e > s else 0.0
+            _end_profile(out, i, c[e], z[e], ci, zi, right_bound, 1, right_mode, max_px,
+                         max_extrap_m, fx_px, min_contour_slope)
+        left_bound, left_mode = next_bound, next_mode
+        k = e + 1
+
+
+@numba.njit(cache=True, nogil=True)
+def _rowwise_kernel(mask, samples, rgb, edge_rows, max_jump, max_slope, extrap, max_px, max_gap,
+                    max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, out):
+    """Row pass: ``out`` receives the interpolated depth of every run with a sample; pixels it
+    does not reach keep their value."""
+    h, w = mask.shape
+    cbuf = np.empty(w, np.int64)
+    zbuf = np.empty(w, np.float64)
+    for i in range(h):
+        j = 0
+        while j < w:
+            if mask[i, j] == 0:
+                j += 1
+                continue
+            lo = j
+            n = 0
+            while j < w and mask[i, j] != 0:
+                if samples[i, j] > 0:
+                    cbuf[n] = j
+                    zbuf[n] = samples[i, j]
+                    n += 1
+                j += 1
+            hi = j - 1
+            if n > 0:
+                _fill_run(out, i, lo, hi, zbuf[:n], cbuf[:n], rgb, edge_rows, max_jump,
+                          max_slope, extrap, max_px, max_gap, max_extrap_m, fx_px,
+                          min_contour_slope, max_cylinder_m)
+
+
+@numba.njit(cache=True, nogil=True)
+def _line_filter_kernel(samples, rows, cols, ry, rx, tol, min_n, smooth_tol):
+    """Per sample: drop it if farther than tol from the median of its window; else, if
+    smooth_tol > 0, replace it by the mean of the window's samples within smooth_tol of that
+    median."""
+    h, w = samples.shape
+    out = samples.copy()
+    buf = np.empty((2 * ry + 1) * (2 * rx + 1), np.float64)
+    for t in range(len(rows)):
+        i, j = rows[t], cols[t]
+        n = 0
+        for a in range(max(0, i - ry), min(h, i + ry + 1)):
+            for b in range(max(0, j - rx), min(w, j + rx + 1)):
+                if samples[a, b] > 0:
+                    buf[n] = samples[a, b]
+                    n += 1
+        if n < min_n:
+            continue
+        med = np.median(buf[:n])
+        if abs(samples[i, j] - med) > tol:
+            out[i, j] = 0.0
+        elif smooth_tol > 0:
+            acc = 0.0
+            cnt = 0
+            for q in range(n):
+                if abs(buf[q] - med) <= smooth_tol:
+                    acc += buf[q]
+                    cnt += 1
+            if cnt > 0 and abs(samples[i, j] - med) <= smooth_tol:
+                out[i, j] = acc / cnt
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _grow_fill_kernel(depth, mask, max_iter):
+    """Fill empty mask pixels from filled 8-neighbours (their mean), ring by ring."""
+    h, w = depth.shape
+    cur = depth.copy()
+    ys = np.empty(h * w, np.int64)
+    xs = np.empty(h * w, np.int64)
+    vals = np.empty(h * w, np.float64)
+    for _ in range(max_iter):
+        n = 0
+        for i in range(h):
+            for j in range(w):
+                if mask[i, j] == 0 or cur[i, j] > 0:
+                    continue
+                acc = 0.0
+                cnt = 0
+                for a in range(max(0, i - 1), min(h, i + 2)):
+                    for b in range(max(0, j - 1), min(w, j + 2)):
+                        if cur[a, b] > 0 and mask[a, b] != 0:
+                            acc += cur[a, b]
+                            cnt += 1
+                if cnt > 0:
+                    ys[n] = i
+                    xs[n] = j
+                    vals[n] = acc / cnt
+                    n += 1
+        if n == 0:
+            break
+        for t in range(n):
+            cur[ys[t], xs[t]] = vals[t]
+    return cur
+
+
+# ----------------------------------------------------------------------------------------------
+# Helpers
+# ----------------------------------------------------------------------------------------------
+
+def _check(sparse_depth_m, mask, rgb, confidence):
+    """Shapes agree, or InputError naming the argument."""
+    d = np.asarray(sparse_depth_m)
+    m = np.asarray(mask)
+    if d.ndim != 2:
+        raise InputError(f"densify: sparse_depth_m must be an (H, W) image, got shape {d.shape}")
+    if m.shape != d.shape:
+        raise InputError(f"densify: mask of shape {m.shape} does not match sparse_depth_m's "
+                         f"{d.shape}")
+    if rgb is not None and (np.ndim(rgb) != 3 or np.shape(rgb)[:2] != d.shape):
+        raise InputError(f"densify: rgb of shape {np.shape(rgb)} does not match "
+                         f"sparse_depth_m's {d.shape} (expected (H, W, 3))")
+    if confidence is not None and np.shape(confidence) != d.shape:
+        raise InputError(f"densify: confidence of shape {np.shape(confidence)} does not match "
+                         f"sparse_depth_m's {d.shape}")
+    return d, m.astype(bool, copy=False)
+
+
+def filter_lines(sparse_depth_m: np.ndarray, *, outlier_m: float = 0.05,
+                 smooth_m: float | None = 0.02, window_rows: int = 4, window_cols: int = 1,
+                 min_samples: int = 4) -> np.ndarray:
+    """Robust clean-up of the projected lines: drop outliers, average along each line.
+
+    Each sample is compared with the median of the samples in a tall, narrow window around it,
+    which sees the sample's own (nearly vertical) line and not its neighbours, which may lie
+    across a depth edge. A sample farther than ``outlier_m`` from the median is dropped; one
+    within ``smooth_m`` of it is replaced by the mean of the window's samples within
+    ``smooth_m`` of the median (noise along a line averages out; a line's own offset does not).
+
+    Parameters
+    ----------
+    sparse_depth_m : ndarray (H, W)
+        Sparse depth, 0 = none.
+    outlier_m : float, default 0.05
+        Outlier distance from the window's median, metres.
+    smooth_m : float or None, default 0.02
+        Inlier band for the averaging, metres; None or 0 leaves the inliers as they are.
+    window_rows, window_cols : int, default 4, 1
+        Half-height and half-width of the window, pixels.
+    min_samples : int, default 4
+        Windows with fewer samples (the sample included) leave the sample as it is.
+
+    Returns
+    -------
+    ndarray (H, W) float64
+        The cleaned samples, 0 elsewhere.
+    """
+    z = np.ascontiguousarray(sparse_depth_m, np.float64)
+    r, c = np.nonzero(z > 0)
+    return _line_filter_kernel(z, r, c, int(window_rows), int(window_cols), float(outlier_m),
+                               int(min_samples), float(smooth_m or 0.0))
+
+
+def _nearest_fill(filled: np.ndarray, mask: np.ndarray, max_iter: int) -> np.ndarray:
+    """Grow the filled depth into the mask's empty pixels, one ring of 8-neighbours per step
+    (each new pixel the mean of its filled neighbours), never leaving the mask."""
+    if not (mask & ~(filled > 0)).any():
+        return filled
+    ys, xs = np.nonzero(mask)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1  # work on the bounding box
+    out = filled.copy()
+    out[y0:y1, x0:x1] = _grow_fill_kernel(np.ascontiguousarray(filled[y0:y1, x0:x1]),
+                                          np.ascontiguousarray(mask[y0:y1, x0:x1], np.uint8),
+                                          int(max_iter))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Interpolators
+# ----------------------------------------------------------------------------------------------
+
+def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.ndarray | None = None,
+                    confidence: np.ndarray | None = None, focal_px: float | None = None,
+                    max_jump_m: float = 0.08, max_slope: float = 0.005,
+                    extrapolate: str = "auto", max_extrapolate_m: float = 0.1,
+                    min_contour_slope: float = 0.15, max_cylinder_m: float = 0.25,
+                    max_extrapolate_lines: float | None = 1.0,
+                    column_pass: bool = True, max_column_gap_lines: float = 4.0,
+                    fill_iterations: int = 64, edge_rows: int = 4) -> np.ndarray:
+    """Row-wise linear interpolation between the lines, with a depth-jump test (``rowwise``).
+
+    Three passes. (1) Along each row, per run of silhouette pixels: linear between neighbouring
+    samples of one surface, split at depth edges, extrapolated from each surface piece's
+    outermost samples towards its bounds by at most ``max_extrapolate_lines`` line spacings.
+    (2) Along each column, linear between the pixels pass 1 filled, across gaps of at most
+    ``max_column_gap_lines`` spacings: the rows where a line dropped out, filled from the rows
+    above and below rather than from the next surface along the row. (3) Along each row again,
+    without a reach limit, holding the depth of the filled pixels beside (regions no line
+    reaches, such as the stripe light's shadow). What is still empty grows in from its filled
+    neighbours.
+
+    Parameters
+    ----------
+    sparse_depth_m : ndarray (H, W)
+        Sparse depth, metres, 0 = none (filtered already; see :func:`densify`).
+    mask : ndarray (H, W) bool
+        The silhouette; depth is produced inside it only.
+    rgb : ndarray (H, W, 3), optional
+        The colour frame: a depth edge between two samples is placed at the strongest colour
+        step between them (else at the midpoint), the step ‖I(u) − I(u − 1)‖² summed over
+        ``edge_rows`` rows above and below, so that a weak but straight occluding edge beats
+        noise and texture.
+    confidence : ndarray (H, W), optional
+        Unused by this interpolator (``densify`` drops low-confidence samples before it).
+    focal_px : float, optional
+        The VIS camera's fx in pixels (``rig.vis_camera.fx_px``): the metric scale that the
+        occluding-contour extrapolation needs.
+    max_jump_m : float, default 0.08
+        Neighbouring samples of a row whose depths differ by more than
+        ``max_jump_m + max_slope · gap_px`` are not joined (a depth edge), metres.
+    max_slope : float, default 0.005
+        Depth change per pixel of gap that is still one surface, metres per pixel.
+    extrapolate : {"auto", "contour", "linear", "nearest"}, default "auto"
+        From a surface piece's outermost sample to its bound. ``"contour"``: at the
+        silhouette's edge and on the near side of a depth edge the surface is an occluding
+        contour, tangent to the viewing ray; a circle in the row's (x, z) plane through the
+        two outermost samples and tangent to the ray half a pixel beyond the bound gives the
+        depth (a piece with a single sample and contours on both sides, narrower than
+        ``max_cylinder_m``, is a cylinder spanning the piece); elsewhere (the image border, the
+        far side of a depth edge) as ``"linear"``. ``"linear"``: the slope of the two outermost
+        samples continued. ``"nearest"``: the outermost sample's depth held. ``"auto"`` is
+        ``"contour"`` when ``focal_px`` is given, else ``"linear"``.
+    max_extrapolate_m : float, default 0.1
+        Largest depth change extrapolation may add, metres.
+    min_contour_slope : float, default 0.15
+        The contour model applies only where the two outermost samples recede outwards by at
+        least this slope (dz/dx, metres per metre); a flat piece's edge is a depth edge, not a
+        contour.
+    max_cylinder_m : float, default 0.25
+        Widest single-sample piece taken as a cylinder, metres.
+    max_extrapolate_lines : float or None, default 1.0
+        Reach of pass 1 beyond a piece's outermost sample, in typical line spacings
+        (:func:`irdepth.project.line_spacing_px`); None: unlimited (pass 1 fills everything).
+    column_pass : bool, default True
+        Run pass 2.
+    max_column_gap_lines : float, default 4.0
+        Largest vertical gap pass 2 bridges, in line spacings.
+    edge_rows : int, default 4
+        Half-height of the window that sums the colour steps, pixels (0: the row alone).
+    fill_iterations : int, default 64
+        What is still empty then grows in from filled 8-neighbours inside the mask, up to this
+        many pixels deep; regions without any sample stay empty.
+
+    Returns
+    -------
+    ndarray (H, W) float32
+        Depth in metres inside ``mask``, 0 outside and where nothing could be filled.
+
+    Notes
+    -----
+    The contour circle: with d the distance (metres) from the contour, y = z − z_out relative
+    to the outermost sample and f = z_contour − z_out, a circle tangent to the ray at the
+    contour satisfies d² − 2Rd + (y − f)² = 0; at the two samples this gives
+    (d₂ − d₁) f² − 2 d₂ y₁ f + d₁ d₂ (d₁ − d₂) + d₂ y₁² = 0, whose smallest non-negative root
+    is f; R = (d₂² + f²) / (2 d₂).
+    """
+    modes = {"nearest": _NEAREST, "linear": _LINEAR, "contour": _CONTOUR}
+    if extrapolate == "auto":
+        extrapolate = "contour" if focal_px else "linear"
+    if extrapolate not in modes:
+        raise ValueError(f"densify: extrapolate must be one of auto, {', '.join(modes)}; got "
+                         f"{extrapolate!r}")
+    if extrapolate == "contour" and not focal_px:
+        raise ValueError("densify: extrapolate='contour' needs focal_px (the VIS camera's fx_px)")
+    m = np.ascontiguousarray(mask, np.uint8)
+    z = np.ascontiguousarray(np.where(m > 0, sparse_depth_m, 0.0), np.float64)
+    spacing = line_spacing_px(z)
+    reach = int(round(max_extrapolate_lines * spacing)) if max_extrapolate_lines else 0
+    col = np.zeros((0, 0, 3), np.uint8) if rgb is None else np.ascontiguousarray(rgb)
+    er = int(edge_rows)
+    jump, slope, dz = float(max_jump_m), float(max_slope), float(max_extrapolate_m)
+    fx = float(focal_px or 0.0)
+    out = np.zeros(z.shape, np.float64)
+    # Row pass, reaching at most `reach` pixels beyond a piece's outermost sample
+    _rowwise_kernel(m, z, col, er, jump, slope, modes[extrapolate], reach, 0, dz, fx,
+                    float(min_contour_slope), float(max_cylinder_m), out)
+    empty = (m > 0) & (out <= 0)
+    # Column pass: rows where a line dropped out, between filled rows above and below
+    if column_pass and empty.any():
+        out_t = np.ascontiguousarray(out.T)
+        gap = int(round(max_column_gap_lines * spacing))
+        # (no extrapolation here, so no split position and no colour needed)
+        _rowwise_kernel(np.ascontiguousarray(m.T), out_t.copy(), np.zeros((0, 0, 3), np.uint8),
+                        0, jump, slope, _NONE, 0, max(gap, 1), dz, 0.0, 0.0, 0.0, out_t)
+        out = np.ascontiguousarray(out_t.T)
+        empty = (m > 0) & (out <= 0)
+    # Second row pass without a reach limit: wide regions without lines (the stripe light's
+    # shadow) from the filled pixels beside them, holding their depth
+    if empty.any() and reach > 0:
+        out2 = out.copy()
+        _rowwise_kernel(m, out, col, er, jump, slope, _NEAREST, 0, 0, dz, 0.0, 0.0, 0.0, out2)
+        out[empty] = out2[empty]
+        empty = (m > 0) & (out <= 0)
+    if fill_iterations > 0 and empty.any():
+        out = _nearest_fill(out, m > 0, fill_iterations)
+    return out.astype(np.float32)
+
+
+@numba.njit(cache=True, nogil=True)
+def _membrane_apply(x, ids, w_data, w_right, w_down, width, out):
+    """out = A·x for the membrane system on the pixels ``ids`` (flat indices into the crop).
+
+    A = diag(w_data) + Σ over right and down neighbour pairs (p, q) of w (e_p − e_q)(e_p − e_q)ᵀ;
+    a pair weight is 0 where the neighbour is not an unknown, so x may be anything there.
+    """
+    for t in range(len(ids)):
+        out[ids[t]] = w_data[ids[t]] * x[ids[t]]
+    for t in range(len(ids)):
+        p = ids[t]
+        wr = w_right[p]
+        if wr > 0.0:
+            f = wr * (x[p] - x[p + 1])
+            out[p] += f
+            out[p + 1] -= f
+        wd = w_down[p]
+        if wd > 0.0:
+            f = wd * (x[p] - x[p + width])
+            out[p] += f
+            out[p + width] -= f
+
+
+@numba.njit(cache=True, nogil=True)
+def _membrane_cg(ids, w_data, w_right, w_down, width, b, x, tol, max_iter):
+    """Jacobi-preconditioned conjugate gradients for the membrane system, matrix-free.
+
+    ``x`` (flat, the crop's size) holds the initial guess and receives the solution; returns
+    the number of iterations."""
+    n_all = len(x)
+    diag = w_data.copy()
+    for t in range(len(ids)):
+        p = ids[t]
+        diag[p] += w_right[p] + w_down[p]
+        if w_right[p] > 0.0:
+            diag[p + 1] += w_right[p]
+        if w_down[p] > 0.0:
+            diag[p + width] += w_down[p]
+    ax = np.zeros(n_all)
+    _membrane_apply(x, ids, w_data, w_right, w_down, width, ax)
+    r = np.zeros(n_all)
+    zv = np.zeros(n_all)
+    pv = np.zeros(n_all)
+    rz = 0.0
+    bb = 0.0
+    for t in range(len(ids)):
+        q = ids[t]
+        r[q] = b[q] - ax[q]
+        zv[q] = r[q] / diag[q]
+        pv[q] = zv[q]
+        rz += r[q] * zv[q]
+        bb += b[q] * b[q]
+    stop = tol * tol * bb
+    it = 0
+    while it < max_iter:
+        rr = 0.0
+        for t in range(len(ids)):
+            rr += r[ids[t]] * r[ids[t]]
+        if rr <= stop:
+            break
+        _membrane_apply(pv, ids, w_data, w_right, w_down, width, ax)
+        pap = 0.0
+        for t in range(len(ids)):
+            pap += pv[ids[t]] * ax[ids[t]]
+        if pap <= 0.0:
+            break
+        alpha = rz / pap
+        rz_new = 0.0
+        for t in range(len(ids)):
+            q = ids[t]
+            x[q] += alpha * pv[q]
+            r[q] -= alpha * ax[q]
+            zv[q] = r[q] / diag[q]
+            rz_new += r[q] * zv[q]
+        beta = rz_new / rz
+        rz = rz_new
+        for t in range(len(ids)):
+            q = ids[t]
+            pv[q] = zv[q] + beta * pv[q]
+        it += 1
+    return it
+
+
+def densify_membrane(sparse_depth_m: np.ndarray, mask: np.ndarray, *,
+                     rgb: np.ndarray | None = None, confidence: np.ndarray | None = None,
+                     smoothness: float = 0.2, vertical_weight: float = 1.0,
+                     prior_weight: float = 0.02, max_jump_m: float = 0.08,
+                     max_slope: float = 0.005, colour_sigma_dn: float | None = None,
+                     tol: float = 1e-3, max_iter: int = 40, **rowwise_kw) -> np.ndarray:
+    """Membrane (Laplace) solve inside the silhouette, samples as soft constraints (``membrane``).
+
+    Minimises Σ_p w_p (z_p − d_p)² + μ Σ_p (z_p − r_p)² + λ Σ_(p,q) c_pq (z_p − z_q)² over the
+    silhouette pixels of every region that has samples: d the samples (w_p their confidence,
+    1 if none is given), r the ``rowwise`` result (a weak prior that keeps its
+    occluding-contour profile at the silhouette's edge, where a membrane alone goes flat), and
+    4-neighbour pairs weighted c_pq = 1 along rows, ``vertical_weight`` along columns, 0
+    across the depth edges of the row pass. Solved matrix-free by Jacobi-preconditioned
+    conjugate gradients from r.
+
+    Parameters
+    ----------
+    sparse_depth_m, mask, rgb, confidence
+        As :func:`densify_rowwise`; ``confidence`` (0..1) weighs each sample's constraint.
+    smoothness : float, default 0.2
+        λ, the weight of the membrane term against a sample of confidence 1.
+    vertical_weight : float, default 1.0
+        Weight of vertical against horizontal neighbour pairs (anisotropy).
+    prior_weight : float, default 0.02
+        μ, the weight of the pull towards the ``rowwise`` result; it also keeps the system
+        well conditioned, so that a few tens of iterations converge.
+    max_jump_m, max_slope : float
+        Neighbour pairs across which the row pass's depth jumps by more than
+        ``max_jump_m + max_slope`` are cut (depth edges); also passed to the row pass.
+    colour_sigma_dn : float, optional
+        If given (and ``rgb``), pair weights are multiplied by exp(−‖ΔI‖² / (2 σ_c²)).
+    tol, max_iter
+        Conjugate-gradient relative residual and iteration cap.
+    **rowwise_kw
+        Passed to :func:`densify_rowwise` (the prior, the initial guess and the depth edges).
+
+    Returns
+    -------
+    ndarray (H, W) float32
+        Depth in metres inside ``mask``, 0 outside and in regions without samples.
+    """
+    z = np.asarray(sparse_depth_m, np.float64)
+    m = np.asarray(mask, bool)
+    init = densify_rowwise(z, m, rgb=rgb, max_jump_m=max_jump_m, max_slope=max_slope,
+                           **rowwise_kw).astype(np.float64)
+    solve = m & (init > 0)  # regions without any sample stay empty
+    if not solve.any():
+        return init.astype(np.float32)
+    h, w = m.shape
+    # Pair weights: to the right and downwards, 0 where the neighbour is no unknown
+    w_right = np.zeros((h, w))
+    w_down = np.zeros((h, w))
+    cut = max_jump_m + max_slope
+    pr = solve[:, :-1] & solve[:, 1:] & (np.abs(init[:, :-1] - init[:, 1:]) <= cut)
+    pd = solve[:-1, :] & solve[1:, :] & (np.abs(init[:-1, :] - init[1:, :]) <= cut)
+    w_right[:, :-1][pr] = smoothness
+    w_down[:-1, :][pd] = smoothness * vertical_weight
+    if colour_sigma_dn is not None and rgb is not None:
+        f = np.asarray(rgb, np.float32)
+        k = -0.5 / float(colour_sigma_dn) ** 2
+        dr = f[:, 1:] - f[:, :-1]
+        dd = f[1:] - f[:-1]
+        w_right[:, :-1] *= np.exp(k * np.einsum("ijc,ijc->ij", dr, dr))
+        w_down[:-1, :] *= np.exp(k * np.einsum("ijc,ijc->ij", dd, dd))
+    # Data weights
+    has = solve & (z > 0)
+    w_data = np.where(has, 1.0, 0.0)
+    if confidence is not None:
+        c = np.clip(np.nan_to_num(np.asarray(confidence, np.float64)), 0.0, 1.0)
+        w_data = np.where(has, np.maximum(c, 1e-3), 0.0)
+    b = w_data * z + prior_weight * init
+    w_data = np.where(solve, w_data + prior_weight, 0.0)
+    x = np.where(solve, init, 0.0).ravel()
+    ids = np.flatnonzero(solve.ravel())
+    _membrane_cg(ids, w_data.ravel(), w_right.ravel(), w_down.ravel(), w, b.ravel(), x,
+                 float(tol), int(max_iter))
+    out = np.where(solve, x.reshape(h, w), 0.0)
+    return out.astype(np.float32)
+
+
+def densify_guided(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.ndarray | None = None,
+                   confidence: np.ndarray | None = None, colour_sigma_dn: float = 12.0,
+                   **kw) -> np.ndarray:
+    """Colour-guided membrane (``guided``): :func:`densify_membrane` with colour pair weights.
+
+    Parameters
+    ----------
+    colour_sigma_dn : float, default 12.0
+        σ_c of the colour weight exp(−‖ΔI‖² / (2 σ_c²)), DN.
+    rgb : ndarray (H, W, 3)
+        Required.
+    Other parameters as :func:`densify_membrane`.
+    """
+    if rgb is None:
+        raise InputError("densify: method 'guided' needs the colour frame (rgb=...)")
+    return densify_membrane(sparse_depth_m, mask, rgb=rgb, confidence=confidence,
+                            colour_sigma_dn=colour_sigma_dn, **kw)
+
+
+DENSIFY_METHODS: dict[str, Callable[..., np.ndarray]] = {
+    "rowwise": densify_rowwise,
+    "membrane": densify_membrane,
+    "guided": densify_guided,
+}
+"""The interpolators :func:`densify` knows, by name."""
+
+
+def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None = None,
+            rgb: np.ndarray | None = None, confidence: np.ndarray | None = None,
+            focal_px: float | None = None, min_confidence: float = 0.0,
+            outlier_m: float | None = 0.05, smooth_m: float | None = None,
+            **kw) -> np.ndarray:
+    """Dense depth inside the silhouette from sparse projected depth (paper Section IV).
+
+    Parameters
+    ----------
+    sparse_depth_m : ndarray (H, W)
+        Projected depth in the VIS frame, metres, 0 = none
+        (:func:`irdepth.project.project_lines_to_vis`). NaN and negative values count as none.
+    mask : ndarray (H, W) bool
+        The VIS silhouette (:func:`irdepth.vis_silhouette.vis_silhouette`); samples outside it
+        are ignored and no depth is written outside it.
+    method : str, optional
+        One of :data:`DENSIFY_METHODS`: ``"rowwise"``, ``"membrane"``, ``"guided"``. Default:
+        :data:`DEFAULT_METHOD` (``"guided"``) when ``rgb`` is given, else ``"membrane"``.
+    rgb : ndarray (H, W, 3), optional
+        The colour frame (places depth edges; required by ``"guided"``).
+    confidence : ndarray (H, W), optional
+        Per-sample confidence in 0..1 (the second output of ``project_lines_to_vis``).
+    focal_px : float, optional
+        The VIS camera's fx in pixels (``rig.vis_camera.fx_px``). With it the silhouette's edges
+        are extrapolated as occluding contours (see :func:`densify_rowwise`); without it
+        linearly.
+    min_confidence : float, default 0.0
+        Samples with confidence below this are dropped before interpolating.
+    outlier_m : float or None, default 0.05
+        Robust pre-filter (:func:`filter_lines`): samples farther than this from the median of
+        their own line's neighbourhood are dropped, metres; None skips the filter.
+    smooth_m : float or None, default None
+        … and samples within this of that median are averaged along the line, metres; None
+        keeps them as they are (averaging blurs a line's depth near its ends and measured
+        worse on the simulated sequences; the membrane methods smooth noise instead).
+    **kw
+        Tuning parameters of the chosen interpolator (see its function).
+
+    Returns
+    -------
+    ndarray (H, W) float32
+        Depth z of the VIS camera in metres inside the silhouette, 0 outside and where no
+        depth could be given (a region without any sample).
+
+    Raises
+    ------
+    ValueError
+        On an unknown method name (the message lists the known ones).
+    InputError
+        If the arrays' shapes do not agree.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.zeros((4, 9), np.float32); d[:, 2] = 2.0; d[:, 6] = 2.04
+    >>> m = np.zeros((4, 9), bool); m[:, 1:8] = True
+    >>> densify(d, m, method="rowwise", extrapolate="nearest")[0].astype(float).round(2).tolist()
+    [0.0, 2.0, 2.0, 2.01, 2.02, 2.03, 2.04, 2.04, 0.0]
+    """
+    if method is None:
+        method = DEFAULT_METHOD if rgb is not None else "membrane"
+    fn = DENSIFY_METHODS.get(method)
+    if fn is None:
+        raise ValueError(f"densify: unknown method {method!r}; known methods: "
+                         f"{', '.join(sorted(DENSIFY_METHODS))}")
+    d, m = _check(sparse_depth_m, mask, rgb, confidence)
+    h, w = m.shape
+    out = np.zeros((h, w), np.float32)
+    # Work on the mask's bounding box grown by a pixel, so that a run reaching the crop's edge
+    # is one reaching the image border
+    rows_any, cols_any = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+    if len(rows_any) == 0:
+        return out
+    box = (slice(max(rows_any[0] - 1, 0), min(rows_any[-1] + 2, h)),
+           slice(max(cols_any[0] - 1, 0), min(cols_any[-1] + 2, w)))
+    mc = m[box]
+    with np.errstate(invalid="ignore"):
+        zc = np.where(mc & np.isfinite(d[box]) & (d[box] > 0), d[box], 0.0).astype(np.float64)
+    if confidence is not None and min_confidence > 0:
+        zc = np.where(np.asarray(confidence)[box] >= min_confidence, zc, 0.0)
+    if not (zc > 0).any():
+        return out
+    if outlier_m is not None:
+        zc = filter_lines(zc, outlier_m=outlier_m, smooth_m=smooth_m)
+    out[box] = fn(zc, mc, rgb=None if rgb is None else np.asarray(rgb)[box],
+                  confidence=None if confidence is None else np.asarray(confidence)[box],
+                  focal_px=focal_px, **kw)
+    return out

@@ -1,0 +1,156 @@
+"""Projection of the IR depth lines into the VIS frame (paper Section IV, METHOD.md step 1).
+
+Each IR line pixel (a V-line pixel with its plane's depth, Eq. 6, or an H-line pixel with the
+laser plane's depth) is back-projected to 3D with its depth, moved into the VIS camera's
+coordinates by the rig's rigid transform X_vis = R · X_ir + t, projected with the VIS
+intrinsics, and written into a VIS-sized sparse depth image that keeps the nearest point where
+several fall on one pixel (a z-buffer). The sparse image holds the VIS camera's z, the quantity
+``gt/vis_depth`` stores, so the dense stage interpolates in the VIS frame directly.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from irdepth.errors import InputError
+from irdepth.rig import Rig
+
+__all__ = ["project_lines_to_vis", "project_points_to_vis", "line_spacing_px"]
+
+
+def _as_1d(name: str, a, n: int | None = None) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 1:
+        raise InputError(f"project_lines_to_vis: {name} must be one-dimensional, got shape "
+                         f"{arr.shape}")
+    if n is not None and len(arr) != n:
+        raise InputError(f"project_lines_to_vis: {name} has {len(arr)} entries but rows has {n}")
+    return arr
+
+
+def project_points_to_vis(rows, cols_px, depth_m, rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    """Move IR pixels with depth into the VIS image: sub-pixel VIS positions and VIS depth.
+
+    Parameters
+    ----------
+    rows, cols_px : array_like (N,)
+        IR image row and column of each point (either may be sub-pixel).
+    depth_m : array_like (N,)
+        Depth z of each point along the IR camera's axis, metres.
+    rig : Rig
+        The rig; ``rig.ir_camera`` undistorts, ``rig.vis_camera`` transforms and projects.
+
+    Returns
+    -------
+    uv : ndarray (N, 2) float64
+        VIS pixel coordinates (u = column, v = row), the VIS distortion applied; NaN where the
+        point is behind the VIS camera.
+    z_vis_m : ndarray (N,) float64
+        Depth of each point along the VIS camera's axis, metres.
+    """
+    rows = np.asarray(rows, np.float64)
+    cols = np.asarray(cols_px, np.float64)
+    z = np.asarray(depth_m, np.float64)
+    rays = rig.ir_camera.pixel_to_ray(np.stack([cols, rows], axis=-1))  # (N, 3), vz = 1
+    p_vis = rig.vis_camera.from_ir(rays * z[:, None])                   # (N, 3)
+    return rig.vis_camera.project(p_vis), p_vis[:, 2]
+
+
+def project_lines_to_vis(rows, cols_px, depth_m, rig: Rig, *,
+                         confidence=None) -> tuple[np.ndarray, np.ndarray]:
+    """Sparse VIS depth image of the IR depth lines, nearest point per VIS pixel.
+
+    Parameters
+    ----------
+    rows : array_like (N,)
+        IR image row of each line pixel (integer for V-line pixels; an H-line's sub-pixel centre
+        row may be given as a float).
+    cols_px : array_like (N,)
+        IR image column of each line pixel, sub-pixel.
+    depth_m : array_like (N,)
+        Depth z along the IR camera's axis, metres; points with z ≤ 0 or non-finite are skipped.
+    rig : Rig
+        The rig (IR intrinsics and distortion, VIS intrinsics, distortion and IR→VIS transform).
+    confidence : array_like (N,), optional
+        Confidence of each point in 0..1 (default 1). It travels with the point that wins the
+        pixel; it does not take part in the z-buffer test.
+
+    Returns
+    -------
+    sparse_depth_m : ndarray (Hv, Wv) float32
+        VIS camera's z of the nearest projected point per VIS pixel, metres; 0 = no point.
+    sparse_conf : ndarray (Hv, Wv) float32
+        Confidence of the point kept per pixel; 0 where there is none.
+
+    Raises
+    ------
+    InputError
+        If the arrays are not one-dimensional or their lengths differ.
+
+    Notes
+    -----
+    A point goes to the VIS pixel whose centre is nearest (pixel centres are at integer
+    coordinates, as in the rig's cameras). The z-buffer is one ``np.minimum.at`` over the points
+    (no sort, no Python loop); projecting 50 000 points takes a few milliseconds.
+    A surface that the VIS camera sees occluded but the IR camera sees can still leave points
+    in pixels where no nearer point happens to land; with lines this sparse that cannot be told
+    from the image alone, and the dense stage's depth-jump test handles what remains.
+
+    Examples
+    --------
+    >>> from irdepth.rig import default_rig
+    >>> rig = default_rig(64, 48)
+    >>> d, c = project_lines_to_vis([24.0], [31.5], [2.0], rig)
+    >>> float(d.max())
+    2.0
+    """
+    rows_a = _as_1d("rows", rows)
+    n = len(rows_a)
+    cols_a = _as_1d("cols_px", cols_px, n)
+    z_a = _as_1d("depth_m", depth_m, n)
+    conf_a = np.ones(n) if confidence is None else _as_1d("confidence", confidence, n)
+    vc = rig.vis_camera
+    hv, wv = vc.height_px, vc.width_px
+    depth_img = np.zeros((hv, wv), np.float32)
+    conf_img = np.zeros((hv, wv), np.float32)
+
+    ok = np.isfinite(rows_a) & np.isfinite(cols_a) & np.isfinite(z_a) & (z_a > 0)
+    if not ok.any():
+        return depth_img, conf_img
+    rows_a, cols_a, z_a, conf_a = rows_a[ok], cols_a[ok], z_a[ok], conf_a[ok]
+
+    # Back-project, transform, project
+    uv, zv = project_points_to_vis(rows_a, cols_a, z_a, rig)
+    with np.errstate(invalid="ignore"):
+        ui = np.rint(uv[:, 0])
+        vi = np.rint(uv[:, 1])
+        inside = (zv > 0) & (ui >= 0) & (ui < wv) & (vi >= 0) & (vi < hv)
+    if not inside.any():
+        return depth_img, conf_img
+    pix = vi[inside].astype(np.int64) * wv + ui[inside].astype(np.int64)
+    zv, cv = zv[inside], np.clip(np.nan_to_num(conf_a[inside]), 0.0, 1.0)
+
+    # Z-buffer: the minimum depth per pixel (an unbuffered ufunc reduction), then each pixel's
+    # confidence from a point that has that depth
+    zbuf = np.full(hv * wv, np.inf)
+    np.minimum.at(zbuf, pix, zv)
+    win = zv <= zbuf[pix]
+    depth_img.ravel()[pix[win]] = zv[win]
+    conf_img.ravel()[pix[win]] = cv[win]
+    return depth_img, conf_img
+
+
+def line_spacing_px(sparse_depth_m: np.ndarray, *, default_px: float = 8.0) -> float:
+    """Typical horizontal distance between neighbouring projected lines, VIS pixels.
+
+    The median of the column gaps between consecutive samples of one row (gaps of one pixel,
+    which a slanted line makes within itself, are ignored). ``default_px`` if there are fewer
+    than 10 gaps.
+    """
+    has = np.asarray(sparse_depth_m) > 0
+    r, c = np.nonzero(has)  # row-major: sorted by row, then column
+    if len(r) < 2:
+        return float(default_px)
+    same = r[1:] == r[:-1]
+    gaps = (c[1:] - c[:-1])[same]
+    gaps = gaps[gaps > 1]
+    return float(np.median(gaps)) if len(gaps) >= 10 else float(default_px)

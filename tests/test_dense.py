@@ -1,0 +1,402 @@
+"""VIS-frame processing: projection of the depth lines, silhouette without the cast shadow, densify.
+
+Measured on a small simulated walk (320×240, 15 IR frames → 5 VIS frames) with truth-derived
+depth lines (the true stripe-edge pixels on the true foreground and the true laser line, each
+with its true depth, as a perfect IR stage would hand them over; optionally degraded), against
+``gt/vis_depth``, ``gt/vis_mask`` and ``gt/vis_shadow``. Synthetic inputs with known answers
+check the projection, the depth-edge handling and the occluding-contour extrapolation.
+
+The bounds below are for 320×240, where the stripe period stays 16 IR pixels, so a limb carries
+one or two lines; at 640×480 (bench/bench_dense.py) the errors are about half.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from irdepth.densify import DENSIFY_METHODS, densify, filter_lines
+from irdepth.errors import InputError
+from irdepth.evaluate import dense_metrics, mask_metrics, true_line_samples
+from irdepth.project import line_spacing_px, project_lines_to_vis
+from irdepth.recording import Recording
+from irdepth.rig import default_rig
+from irdepth.vis_silhouette import vis_background, vis_silhouette
+
+W, H = 320, 240
+N_IR = 15
+
+# Tolerances, in one place (measured values in the comments, 320×240, seed 0)
+PROJ_MEDIAN_ERR_M = 0.003    # projected truth vs gt/vis_depth at the same pixel (≈ 1.1 mm)
+PROJ_ON_FG = 0.97            # fraction of projected points on the true VIS foreground (≈ 0.99)
+SIL_IOU_MIN = 0.95           # silhouette with shadow removal (≈ 0.973; degraded lines ≈ 0.974)
+SIL_GAIN_MIN = 0.25          # … better than plain differencing by at least this (plain ≈ 0.62)
+IR_GAIN_MIN = 0.06           # … and than the photometric model alone (≈ 0.86)
+SHADOW_LEFT_MAX = 0.04       # fraction of the true cast shadow left in it (≈ 0.01; plain ≈ 1.0)
+DENSE_COVERAGE_MIN = 0.99    # inside the true mask (≈ 0.997)
+DENSE_MEDIAN_MAX_M = 0.01    # (≈ 0.6–0.7 cm)
+DENSE_P90_MAX_M = 0.045      # (≈ 2.9–3.8 cm at 320×240; ≈ 1.4–2.6 cm at 640×480)
+E2E_COVERAGE_MIN = 0.95      # in the estimated silhouette (≈ 0.98)
+E2E_SPILL_MAX = 0.02         # (≈ 0.01)
+
+
+# ----------------------------------------------------------------------------------------------
+# Fixtures and helpers
+# ----------------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def rec(tmp_path_factory):
+    from irdepth.sim.simulate import simulate
+
+    path = tmp_path_factory.mktemp("dense") / "walk"
+    simulate(path, scene="walk", n_frames=N_IR, rig=default_rig(W, H), overwrite=True)
+    return Recording(path)
+
+
+def _gt_png(rec: Recording, part: str, i: int) -> np.ndarray:
+    return cv2.imread(str(rec.path / "gt" / part / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE) > 0
+
+
+def truth_lines(rec: Recording, k: int, *, rng=None, noise_m=0.0, outlier_frac=0.0,
+                dropout_frac=0.0):
+    """Depth lines of the IR frame exposed with VIS frame k, from the truth, optionally degraded
+    (Gaussian noise, gross outliers of ±0.1–0.4 m, random drop-outs)."""
+    i = rec.ir_frame_of_vis(k)
+    rig = rec.rig
+    vp = rec.gt_vplanes()
+    rows, cols, z, _ = true_line_samples(
+        rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"], vp["polarity"],
+        rig.my_m, rec.gt_hplane()[i], stripe_lit=_gt_png(rec, "ir_stripe_lit", i),
+        laser_lit=_gt_png(rec, "ir_laser", i), mask=rec.gt_ir_mask(i))
+    if rng is not None:
+        n = len(z)
+        z = z + rng.normal(0.0, noise_m, n)
+        bad = rng.random(n) < outlier_frac
+        z[bad] += rng.choice([-1.0, 1.0], bad.sum()) * rng.uniform(0.1, 0.4, bad.sum())
+        keep = rng.random(n) >= dropout_frac
+        rows, cols, z = rows[keep], cols[keep], z[keep]
+    return rows, cols, z
+
+
+@pytest.fixture(scope="module")
+def frames(rec):
+    """Per VIS frame: rgb, projected truth lines (clean and degraded), truth."""
+    rng = np.random.default_rng(1234)
+    out = []
+    for k in range(rec.n_vis):
+        sp, _ = project_lines_to_vis(*truth_lines(rec, k), rec.rig)
+        sp_noisy, _ = project_lines_to_vis(*truth_lines(rec, k, rng=rng, noise_m=0.003,
+                                                        outlier_frac=0.01, dropout_frac=0.1),
+                                           rec.rig)
+        out.append(dict(rgb=rec.vis_frame(k), sparse=sp, sparse_noisy=sp_noisy,
+                        depth=rec.gt_vis_depth_m(k), mask=rec.gt_vis_mask(k),
+                        shadow=_gt_png(rec, "vis_shadow", k)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def background(rec):
+    return vis_background(rec.background_vis())
+
+
+# ----------------------------------------------------------------------------------------------
+# Projection
+# ----------------------------------------------------------------------------------------------
+
+# default_rig(640, 480): IR fx = fy = 580, VIS fx = fy = 600, both c = (319.5, 239.5), VIS = IR
+# + (0.08, 0, 0). The VIS ray of pixel (u, v) = (350, 250) is (30.5/600, 10.5/600, 1); its points
+# at VIS depth 2 m and 3 m are, in IR coordinates, (0.02167, 0.035, 2) and (0.0725, 0.0525, 3),
+# seen by the IR camera at (u, v) = (325.7833, 249.65) and (333.5167, 249.65).
+NEAR_IR = (249.65, 325.78333, 2.0)   # row, col, depth
+FAR_IR = (249.65, 333.51667, 3.0)
+
+
+def test_projection_of_known_points_hits_hand_computed_vis_pixels():
+    rig = default_rig(640, 480)
+    d, c = project_lines_to_vis([NEAR_IR[0]], [NEAR_IR[1]], [NEAR_IR[2]], rig, confidence=[0.7])
+    assert d.shape == (480, 640) and d.dtype == np.float32
+    assert np.flatnonzero(d).tolist() == [250 * 640 + 350]
+    assert d[250, 350] == pytest.approx(2.0, abs=1e-6)
+    assert c[250, 350] == pytest.approx(0.7, abs=1e-6)
+    # The IR principal point at 2 m: X_vis = (0.08, 0, 2) → u = 319.5 + 600·0.04 = 343.5, which
+    # rounds to the even pixel 344 (np.rint); v = 239.5 → 240.
+    d, _ = project_lines_to_vis([239.5], [319.5], [2.0], rig)
+    assert np.flatnonzero(d).tolist() == [240 * 640 + 344]
+
+
+@pytest.mark.parametrize("far_first", [True, False])
+def test_zbuffer_keeps_the_nearest_point_and_its_confidence(far_first):
+    rig = default_rig(640, 480)
+    pts = [FAR_IR, NEAR_IR] if far_first else [NEAR_IR, FAR_IR]
+    conf = [0.9, 0.3] if far_first else [0.3, 0.9]   # the near point has confidence 0.3
+    rows, cols, z = (np.array(v) for v in zip(*pts))
+    d, c = project_lines_to_vis(rows, cols, z, rig, confidence=conf)
+    assert np.count_nonzero(d) == 1
+    assert d[250, 350] == pytest.approx(2.0, abs=1e-6)
+    assert c[250, 350] == pytest.approx(0.3, abs=1e-6)
+
+
+def test_projection_skips_invalid_and_outside_points():
+    rig = default_rig(640, 480)
+    rows = [NEAR_IR[0], 100.0, 100.0, 100.0, np.nan]
+    cols = [NEAR_IR[1], 100.0, 100.0, -5000.0, 100.0]
+    z = [NEAR_IR[2], 0.0, -1.0, 2.0, 2.0]   # zero, negative, off the VIS image, NaN row
+    d, _ = project_lines_to_vis(rows, cols, z, rig)
+    assert np.flatnonzero(d).tolist() == [250 * 640 + 350]
+
+
+def test_projection_of_nothing_is_empty():
+    rig = default_rig(64, 48)
+    d, c = project_lines_to_vis([], [], [], rig)
+    assert d.shape == (48, 64) and not d.any() and not c.any()
+
+
+def test_projection_refuses_mismatched_arrays():
+    rig = default_rig(64, 48)
+    with pytest.raises(InputError, match="cols_px has 2 entries but rows has 3"):
+        project_lines_to_vis([1, 2, 3], [1, 2], [2, 2, 2], rig)
+    with pytest.raises(InputError, match="confidence has 1 entries"):
+        project_lines_to_vis([1, 2], [1, 2], [2, 2], rig, confidence=[1.0])
+    with pytest.raises(InputError, match="rows must be one-dimensional"):
+        project_lines_to_vis(np.zeros((2, 2)), [1, 2], [2, 2], rig)
+
+
+def test_projected_truth_lines_agree_with_the_vis_truth(rec, frames):
+    on_fg, errs = [], []
+    for f in frames:
+        has = f["sparse"] > 0
+        on_fg.append(f["mask"][has].mean())
+        errs.append(np.abs(f["sparse"][has] - f["depth"][has]))
+    assert np.mean(on_fg) >= PROJ_ON_FG
+    assert np.median(np.concatenate(errs)) <= PROJ_MEDIAN_ERR_M
+    # The lines of one stripe period (16 IR px) are about 8 VIS pixels apart
+    assert 6.0 <= line_spacing_px(frames[0]["sparse"]) <= 10.0
+
+
+# ----------------------------------------------------------------------------------------------
+# Silhouette
+# ----------------------------------------------------------------------------------------------
+
+def _sil_figures(frames, background, sparse_key=None, **kw):
+    """Mean IoU against gt/vis_mask and mean fraction of gt/vis_shadow left in the mask."""
+    iou, left = [], []
+    for f in frames:
+        sp = None if sparse_key is None else f[sparse_key]
+        m = vis_silhouette(f["rgb"], background, sparse_depth_m=sp, **kw)
+        iou.append(mask_metrics(m, f["mask"])["iou"])
+        left.append((m & f["shadow"]).sum() / max(f["shadow"].sum(), 1))
+    return float(np.mean(iou)), float(np.mean(left))
+
+
+def test_background_model_estimates_the_noise(background, rec):
+    assert background.shape == (H, W)
+    # The simulator's VIS noise is 1.5 DN per channel
+    assert 1.0 <= background.noise_dn <= 2.2
+
+
+def test_shadow_removal_with_ir_evidence_beats_plain_differencing(frames, background):
+    iou_plain, left_plain = _sil_figures(frames, background, remove_shadow=False)
+    iou_ir, left_ir = _sil_figures(frames, background, "sparse")
+    assert left_plain >= 0.9           # differencing keeps the cast shadow
+    assert iou_ir >= SIL_IOU_MIN
+    assert iou_ir >= iou_plain + SIL_GAIN_MIN
+    assert left_ir <= SHADOW_LEFT_MAX
+
+
+def test_shadow_removal_survives_degraded_lines(frames, background):
+    iou, left = _sil_figures(frames, background, "sparse_noisy")
+    assert iou >= SIL_IOU_MIN - 0.02
+    assert left <= SHADOW_LEFT_MAX
+
+
+def test_photometric_model_alone_removes_dark_clothing_too(frames, background):
+    """Without IR evidence every shadow-like pixel goes, the subject's dark trousers with it:
+    the reason the lines confirm the foreground."""
+    iou_photo, left = _sil_figures(frames, background)
+    iou_ir, _ = _sil_figures(frames, background, "sparse")
+    assert left <= 0.01
+    assert iou_photo <= iou_ir - IR_GAIN_MIN
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_laser_line_across_the_background_is_no_evidence(frames, background, k):
+    """An H-line two pixels high across the widest rows of the cast shadow keeps none of it;
+    counted as evidence (evidence_min_rows=1) it would keep a band of the shadow."""
+    f = frames[k]
+    sp = f["sparse"].copy()
+    row = int(np.argmax(f["shadow"].sum(axis=1)))
+    for r in (row, row + 1):
+        sp[r, f["shadow"][r]] = 2.9
+    kept = {}
+    for min_rows in (3, 1):
+        m0 = vis_silhouette(f["rgb"], background, sparse_depth_m=f["sparse"],
+                            evidence_min_rows=min_rows)
+        m1 = vis_silhouette(f["rgb"], background, sparse_depth_m=sp, evidence_min_rows=min_rows)
+        kept[min_rows] = int((m1 & f["shadow"]).sum() - (m0 & f["shadow"]).sum())
+    assert kept[3] == 0
+    assert kept[1] >= 50   # the test would see it (≈ 100–300 pixels)
+
+
+def test_silhouette_of_the_empty_scene_is_empty(background, rec):
+    frame = rec.background_vis()[0]
+    m = vis_silhouette(frame, background, sparse_depth_m=np.zeros((H, W), np.float32))
+    assert m.shape == (H, W) and m.dtype == bool and m.sum() == 0
+
+
+def test_silhouette_refuses_wrong_shapes(background):
+    with pytest.raises(InputError, match=r"frame of shape \(10, 10, 3\) does not match"):
+        vis_silhouette(np.zeros((10, 10, 3), np.uint8), background)
+    with pytest.raises(InputError, match="sparse_depth_m of shape"):
+        vis_silhouette(np.zeros((H, W, 3), np.uint8), background,
+                       sparse_depth_m=np.zeros((5, 5)))
+    with pytest.raises(InputError, match="vis_background: frames must be"):
+        vis_background(np.zeros((3, 10, 10), np.uint8))
+
+
+# ----------------------------------------------------------------------------------------------
+# Densify
+# ----------------------------------------------------------------------------------------------
+
+def _dense_figures(frames, key, method, fx, mask_of=lambda f: f["mask"]):
+    depth = [densify(f[key], mask_of(f), method=method, rgb=f["rgb"], focal_px=fx)
+             for f in frames]
+    return dense_metrics(np.stack(depth), np.stack([f["depth"] for f in frames]),
+                         np.stack([f["mask"] for f in frames]))
+
+
+@pytest.mark.parametrize("method", sorted(DENSIFY_METHODS))
+@pytest.mark.parametrize("key", ["sparse", "sparse_noisy"])
+def test_interpolators_meet_the_bounds_in_the_true_mask(rec, frames, method, key):
+    dm = _dense_figures(frames, key, method, rec.rig.vis_camera.fx_px)
+    assert dm["coverage"] >= DENSE_COVERAGE_MIN
+    assert dm["spill"] == 0.0
+    assert dm["median_abs_error_m"] <= DENSE_MEDIAN_MAX_M
+    assert dm["p90_abs_error_m"] <= DENSE_P90_MAX_M
+
+
+def test_default_interpolator_end_to_end_in_the_estimated_silhouette(rec, frames, background):
+    fx = rec.rig.vis_camera.fx_px
+    sil = {id(f): vis_silhouette(f["rgb"], background, sparse_depth_m=f["sparse"])
+           for f in frames}
+    dm = _dense_figures(frames, "sparse", None, fx, mask_of=lambda f: sil[id(f)])
+    assert dm["coverage"] >= E2E_COVERAGE_MIN
+    assert dm["spill"] <= E2E_SPILL_MAX
+    assert dm["median_abs_error_m"] <= DENSE_MEDIAN_MAX_M
+    assert dm["p90_abs_error_m"] <= DENSE_P90_MAX_M
+
+
+def test_contour_extrapolation_beats_holding_the_last_depth_at_the_outline(rec, frames):
+    """At the silhouette's edge the body turns away from the camera: the circle tangent to the
+    viewing ray follows it, holding the outermost line's depth does not."""
+    fx = rec.rig.vis_camera.fx_px
+    err = {}
+    for mode in ("contour", "nearest"):
+        e = []
+        for f in frames:
+            d = densify(f["sparse"], f["mask"], method="rowwise", rgb=f["rgb"], focal_px=fx,
+                        extrapolate=mode)
+            edge = f["mask"] & ~cv2.erode(f["mask"].astype(np.uint8), np.ones((3, 3))).astype(bool)
+            sel = edge & (d > 0) & (f["depth"] > 0)
+            e.append(np.abs(d - f["depth"])[sel])
+        err[mode] = float(np.median(np.concatenate(e)))
+    assert err["contour"] <= 0.8 * err["nearest"]
+
+
+def _step_scene(h=40, w=64, edge_col=33):
+    """A rectangle mask; surface at 2.0 m left of edge_col, 2.5 m from it on; lines every 8
+    columns (not at the edge); a colour edge at edge_col."""
+    mask = np.zeros((h, w), bool)
+    mask[5:35, 4:60] = True
+    sparse = np.zeros((h, w), np.float32)
+    for c in range(6, 60, 8):
+        sparse[5:35, c] = 2.0 if c < edge_col else 2.5
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[:, :edge_col] = (200, 60, 40)
+    rgb[:, edge_col:] = (40, 60, 200)
+    true = np.where(np.arange(w)[None, :] < edge_col, 2.0, 2.5) * mask
+    return sparse, mask, rgb, true
+
+
+@pytest.mark.parametrize("method", sorted(DENSIFY_METHODS))
+def test_no_bleeding_across_a_depth_step(method):
+    sparse, mask, rgb, true = _step_scene()
+    d = densify(sparse, mask, method=method, rgb=rgb)
+    inside = d[mask]
+    assert not ((inside > 2.02) & (inside < 2.48)).any()     # nothing between the surfaces
+    assert (d[~mask] == 0).all()                               # nothing outside the mask
+    assert np.abs(d - true)[mask].max() <= 0.02                # the step where the colour is
+
+
+def test_depth_step_without_colour_splits_between_the_samples():
+    sparse, mask, _, _ = _step_scene()
+    d = densify(sparse, mask, method="rowwise")
+    inside = d[mask]
+    assert not ((inside > 2.02) & (inside < 2.48)).any()
+    # Samples at columns 30 (2.0 m) and 38 (2.5 m): the split is at the midpoint, 34
+    assert d[20, 33] == pytest.approx(2.0, abs=0.02)
+    assert d[20, 34] == pytest.approx(2.5, abs=0.02)
+
+
+def test_two_regions_keep_their_own_depth():
+    mask = np.zeros((30, 60), bool)
+    mask[5:25, 5:25] = True
+    mask[5:25, 35:55] = True
+    sparse = np.zeros((30, 60), np.float32)
+    sparse[5:25, [8, 16]] = 2.0
+    sparse[5:25, [40, 48]] = 3.0
+    for method in DENSIFY_METHODS:
+        d = densify(sparse, mask, method=method, rgb=np.full((30, 60, 3), 100, np.uint8))
+        assert np.allclose(d[5:25, 5:25], 2.0, atol=0.01)
+        assert np.allclose(d[5:25, 35:55], 3.0, atol=0.01)
+        assert (d[:, 25:35] == 0).all()
+
+
+def test_region_without_samples_stays_unknown():
+    mask = np.zeros((30, 60), bool)
+    mask[5:25, 5:25] = True
+    mask[5:25, 35:55] = True
+    sparse = np.zeros((30, 60), np.float32)
+    sparse[5:25, [8, 16]] = 2.0
+    d = densify(sparse, mask, method="guided", rgb=np.zeros((30, 60, 3), np.uint8))
+    assert (d[5:25, 35:55] == 0).all() and (d[5:25, 5:25] > 0).all()
+
+
+def test_outlier_on_a_line_is_dropped():
+    sparse = np.zeros((30, 10), np.float32)
+    sparse[:, 5] = 2.0
+    sparse[15, 5] = 2.4
+    out = filter_lines(sparse)
+    assert out[15, 5] == 0.0 and (out[np.arange(30) != 15, 5] == 2.0).all()
+
+
+def test_unknown_method_names_the_known_ones():
+    with pytest.raises(ValueError, match="unknown method 'laplace'; known methods: guided, "
+                                         "membrane, rowwise"):
+        densify(np.zeros((4, 4)), np.ones((4, 4), bool), method="laplace")
+
+
+def test_guided_needs_the_colour_frame():
+    with pytest.raises(InputError, match="'guided' needs the colour frame"):
+        densify(np.full((4, 4), 2.0), np.ones((4, 4), bool), method="guided")
+
+
+def test_densify_refuses_mismatched_shapes():
+    with pytest.raises(InputError, match=r"mask of shape \(3, 4\) does not match"):
+        densify(np.zeros((4, 4)), np.ones((3, 4), bool))
+    with pytest.raises(InputError, match="rgb of shape"):
+        densify(np.zeros((4, 4)), np.ones((4, 4), bool), rgb=np.zeros((4, 5, 3)))
+
+
+@pytest.mark.parametrize("method", sorted(DENSIFY_METHODS))
+def test_empty_inputs_give_zeros(method):
+    rgb = np.zeros((20, 30, 3), np.uint8)
+    some = np.zeros((20, 30), np.float32)
+    some[5:15, 10] = 2.0
+    nan = np.full((20, 30), np.nan, np.float32)
+    cases = [(np.zeros((20, 30)), np.ones((20, 30), bool)),      # no lines
+             (some, np.zeros((20, 30), bool)),                    # empty mask
+             (nan, np.ones((20, 30), bool)),                      # only NaN
+             (np.zeros((0, 0)), np.zeros((0, 0), bool))]          # empty image
+    for sparse, mask in cases:
+        d = densify(sparse, mask, method=method, rgb=rgb[:sparse.shape[0], :sparse.shape[1]])
+        assert d.shape == sparse.shape and d.dtype == np.float32 and not d.any()
