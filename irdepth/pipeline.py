@@ -209,13 +209,16 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             n_vis_done += 1
         per_frame.append(counts)
 
-    # Offline, frame j's H-line needs frame j+1's candidates; causally only frame j-1's.
-    window: deque = deque()
-    prev_mask = None
-
-    def process(j, frame, mask, resp, pmask, nmask):
+    # The H-line of frame j is cleaned with two other frames (the XOR step): offline frames j-1
+    # and j+1 (at the ends of the range, the two nearest), causally frames j-1 and j-2.
+    def process(j, frame, mask, resp, others):
         with timer("hline"):
-            hl = locate_hline(resp, mask, prev_mask=pmask, next_mask=nmask)
+            kw = {}
+            if len(others) >= 1:
+                kw["prev_response"] = others[0]
+            if len(others) >= 2:
+                kw["next_response"] = others[1]
+            hl = locate_hline(resp, mask, height_px=config.laser_height_px, **kw)
         with timer("silhouette"):
             sil = ir_silhouette(frame, bg_ir, hline=hl)
         with timer("vlines"):
@@ -225,6 +228,16 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         for fl in finals:
             emit(fl)
 
+    def others_of(j: int, last: int) -> list[int]:
+        """The two frames that clean frame j's H-line (nearest first, inside [start, last])."""
+        if config.causal:
+            cand = [j - 1, j - 2]
+        else:
+            cand = [j - 1, j + 1] if start < j < last else ([j + 1, j + 2] if j == start else [j - 1, j - 2])
+        return [c for c in cand if start <= c <= last]
+
+    recent: dict[int, tuple] = {}  # the last few frames: index -> (frame, mask, response)
+    pending = deque()              # frames read but not yet processed (offline only)
     it = rec.iter_ir(start, stop)
     while True:
         with timer("read_ir"):
@@ -234,27 +247,21 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         i, frame = item
         with timer("hline"):
             mask, resp = hline_candidates(frame, height_px=config.laser_height_px)
-        if config.causal:
-            process(i, frame, mask, resp, prev_mask, None)
-            prev_mask = mask
-        else:
-            window.append((i, frame, mask, resp))
-            if len(window) == 2 and window[0][0] == start:
-                j, f0, m0, r0 = window[0]
-                process(j, f0, m0, r0, None, window[1][2])
-            elif len(window) == 3:
-                j, f1, m1, r1 = window[1]
-                process(j, f1, m1, r1, window[0][2], window[2][2])
-                window.popleft()
+        recent[i] = (frame, mask, resp)
+        pending.append(i)
+        # Offline, frame j is ready once the frames that clean it have been read (j+1, or j+2 for
+        # the first frame); causally at once.
+        while pending and (config.causal or max(others_of(pending[0], stop - 1), default=-1) <= i):
+            j = pending.popleft()
+            process(j, *recent[j], [recent[o][2] for o in others_of(j, stop - 1)])
+        for old in [k for k in recent if k < i - 3]:
+            del recent[old]
         if on_frame is not None:
             on_frame(i)
-    if not config.causal and window:
-        j, fl_, ml, rl = window[-1]
-        pm = window[-2][2] if len(window) >= 2 else None
-        if len(window) == 1:  # a single-frame range
-            process(j, fl_, ml, rl, None, None)
-        else:
-            process(j, fl_, ml, rl, pm, None)
+    last = max(recent) if recent else start
+    while pending:  # the last frames of the range
+        j = pending.popleft()
+        process(j, *recent[j], [recent[o][2] for o in others_of(j, last) if o in recent])
     with timer("identify"):
         finals = ident.flush()
     for fl in finals:

@@ -1,0 +1,215 @@
+"""Benchmark of the IR-frame features: H-line, IR silhouette, V-lines (a script, not a test).
+
+Simulates a capture (or reads one with ``--rec``), runs the three stages on every IR frame as
+the offline pipeline does (each frame's H-line cleaned with its previous and next frame), and
+prints milliseconds per frame for each stage and the figures against ground truth:
+
+* H-line: recall of true laser columns within 1 px, false found columns, median error — with
+  the response XOR (the default), the mask XOR (the paper's), and no XOR step;
+* V-lines: recall of true stripe-edge pixels on the foreground within 0.5 px (all of them, and
+  those at least 3 px from the subject's outline), median sub-pixel error, the same on
+  fronto-parallel foreground surfaces (the ``planes`` scene's board), segments that join
+  foreground and background;
+* silhouette: recall / precision / IoU of the true foreground, and the part of the silhouette
+  that is not the subject (cast shadow, and the rest).
+
+The last line printed is one JSON object with everything.
+
+    python bench/bench_features.py --scene walk --frames 30
+    python bench/bench_features.py --rec REC
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from irdepth import evaluate as ev
+from irdepth.hline import hline_candidates, locate_hline
+from irdepth.recording import Recording
+from irdepth.silhouette import background_model, ir_silhouette
+from irdepth.vlines import detect_vlines
+
+
+def _gt_mask(rec_path: Path, part: str, i: int) -> np.ndarray | None:
+    p = rec_path / "gt" / part / f"{i:06d}.png"
+    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) if p.exists() else None
+    return None if img is None else img > 0
+
+
+def run(rec_path: Path, *, live: bool = False) -> dict:
+    rec = Recording(rec_path)
+    rig = rec.rig
+    n = rec.n_ir
+    H, W = rig.ir_camera.shape
+    rays = rig.ir_camera.ray_grid()
+    betas = rec.gt_hplane()
+    vp = rec.gt_vplanes()
+    t = dict(read=0.0, background=0.0, hline_candidates=0.0, hline_locate=0.0, silhouette=0.0,
+             vlines=0.0)
+
+    # Warm-up: load the compiled linker before anything is timed.
+    warm = np.zeros((16, 16), np.uint8)
+    warm[:, 8:] = 200
+    detect_vlines(warm)
+
+    t0 = time.perf_counter()
+    frames = [rec.ir_frame(i) for i in range(n)]
+    t["read"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    bg = background_model(rec.background_ir())
+    t["background"] = time.perf_counter() - t0
+
+    cands = []
+    for f in frames:
+        t0 = time.perf_counter()
+        cands.append(hline_candidates(f))
+        t["hline_candidates"] += time.perf_counter() - t0
+
+    acc = {k: [] for k in ("h_found", "h_found_mask", "h_found_none", "h_true")}
+    vf, vt, vt_in, vt_flat = ([], [], []), ([], [], []), ([], [], []), ([], [], [])
+    mixed = dict(n_segments=0, n_mixed=0)
+    sil, sil_true, sil_lit = [], [], []
+    n_seg = 0
+    for i in range(n):
+        # Offline: previous and next frame; live: the two previous frames.
+        nb = [j for j in ((i - 1, i - 2) if live else (i - 1, i + 1)) if 0 <= j < n]
+        if not live and len(nb) < 2:
+            nb = [j for j in (i - 1, i + 1, i + 2, i - 2) if 0 <= j < n][:2]
+        resp, mask = cands[i][1], cands[i][0]
+        t0 = time.perf_counter()
+        h = locate_hline(resp, mask, prev_response=cands[nb[0]][1] if nb else None,
+                         next_response=cands[nb[1]][1] if len(nb) > 1 else None)
+        t["hline_locate"] += time.perf_counter() - t0
+        h_mask = locate_hline(resp, mask, *[cands[j][0] for j in nb])
+        h_none = locate_hline(resp, mask)
+
+        t0 = time.perf_counter()
+        s = ir_silhouette(frames[i], bg, hline=h)
+        t["silhouette"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        v = detect_vlines(frames[i], s, hline=h)
+        t["vlines"] += time.perf_counter() - t0
+        n_seg += v.n_segments
+
+        if betas is None or vp is None:
+            continue
+        z = rec.gt_ir_depth_m(i)
+        fg = rec.gt_ir_mask(i)
+        laser = _gt_mask(rec_path, "ir_laser", i)
+        lit = _gt_mask(rec_path, "ir_stripe_lit", i)
+        acc["h_true"].append(ev.true_hline_rows(z, rays, rig.my_m, float(betas[i]), laser))
+        acc["h_found"].append(h.row_px)
+        acc["h_found_mask"].append(h_mask.row_px)
+        acc["h_found_none"].append(h_none.row_px)
+
+        tr, tc, _, tp, on = ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"], lit,
+                                           mask=fg)
+        tr, tc, tp = tr[on], tc[on], tp[on]
+        off = i * (H + 1)  # rows of different frames must not match
+        for lst, arrs in ((vf, (v.row + off, v.col_px, v.polarity[v.segment_of_pixel])),
+                          (vt, (tr + off, tc, tp))):
+            for a, b in zip(lst, arrs):
+                a.append(b)
+        tci = np.clip(np.rint(tc).astype(int), 0, W - 1)
+        interior = cv2.erode(fg.astype(np.uint8), np.ones((1, 7), np.uint8)) > 0
+        flat = fg & (np.abs(np.diff(z, axis=1, append=z[:, -1:])) < 1e-4) & \
+            (np.abs(np.diff(z, axis=0, append=z[-1:])) < 1e-4) & (z > 0)
+        for lst, sel in ((vt_in, interior[tr, tci]), (vt_flat, flat[tr, tci])):
+            for a, b in zip(lst, (tr + off, tc, tp)):
+                a.append(b[sel])
+        mm = ev.vline_mixing_metrics(v.row, v.col_px, v.start, fg)
+        mixed["n_segments"] += mm["n_segments"]
+        mixed["n_mixed"] += mm["n_mixed"]
+        sil.append(s)
+        sil_true.append(fg)
+        sil_lit.append(lit if lit is not None else np.ones_like(fg))
+
+    out: dict = dict(recording=str(rec_path), n_frames=n, width=W, height=H,
+                     mode="live" if live else "offline",
+                     ms_per_frame={k: round(1e3 * v / n, 2) for k, v in t.items()
+                                   if k != "background"},
+                     background_ms=round(1e3 * t["background"], 2),
+                     vline_segments_per_frame=round(n_seg / n, 1))
+    out["ms_per_frame"]["features_total"] = round(sum(
+        out["ms_per_frame"][k] for k in ("hline_candidates", "hline_locate", "silhouette",
+                                         "vlines")), 2)
+    if acc["h_true"]:
+        T = np.concatenate(acc["h_true"])
+        for key, name in (("h_found", "hline"), ("h_found_mask", "hline_mask_xor"),
+                          ("h_found_none", "hline_no_xor")):
+            out[name] = ev.hline_metrics(np.concatenate(acc[key]), T)
+        cat = [np.concatenate(x) for x in vf]
+        for name, tru in (("vlines", vt), ("vlines_interior", vt_in), ("vlines_flat", vt_flat)):
+            tt = [np.concatenate(x) for x in tru]
+            out[name] = ev.vline_metrics(*cat, *tt) if len(tt[0]) else None
+        out["vline_mixing"] = dict(mixed, mixed_fraction=mixed["n_mixed"] /
+                                   max(mixed["n_segments"], 1))
+        S, Tm, L = np.stack(sil), np.stack(sil_true), np.stack(sil_lit)
+        out["silhouette"] = dict(ev.mask_metrics(S, Tm), **ev.silhouette_shadow_metrics(S, Tm, L))
+    return out
+
+
+def _fmt(d: dict | None, keys: tuple[str, ...]) -> str:
+    if d is None:
+        return "n/a"
+    return "  ".join(f"{k} {d[k]:.4f}" if isinstance(d[k], float) else f"{k} {d[k]}"
+                     for k in keys if k in d)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rec", type=Path, help="read this recording instead of simulating")
+    ap.add_argument("--scene", default="walk", help="simulator scene (walk, objects, planes, "
+                                                     "occlude)")
+    ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--live", action="store_true",
+                    help="clean the H-line with the two previous frames (causal) instead of the "
+                         "previous and the next")
+    ap.add_argument("--keep", type=Path, help="where to keep the simulated recording")
+    a = ap.parse_args(argv)
+
+    if a.rec is not None:
+        res = run(a.rec, live=a.live)
+    else:
+        from irdepth.rig import default_rig
+        from irdepth.sim.simulate import simulate
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = a.keep or Path(tmp) / "rec"
+            t0 = time.perf_counter()
+            simulate(path, scene=a.scene, n_frames=a.frames, rig=default_rig(a.width, a.height),
+                     seed=a.seed, overwrite=True)
+            print(f"simulated {a.scene} {a.width}×{a.height}, {a.frames} frames in "
+                  f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)
+            res = run(path, live=a.live)
+            res["scene"] = a.scene
+
+    print("ms per frame: " + "  ".join(f"{k} {v}" for k, v in res["ms_per_frame"].items()))
+    hk = ("recall", "false_fraction", "median_error_px", "n_true", "n_found")
+    for name in ("hline", "hline_mask_xor", "hline_no_xor"):
+        if name in res:
+            print(f"{name:16s} {_fmt(res[name], hk)}")
+    vk = ("recall", "median_error_px", "n_true")
+    for name in ("vlines", "vlines_interior", "vlines_flat"):
+        if name in res:
+            print(f"{name:16s} {_fmt(res[name], vk)}")
+    if "vline_mixing" in res:
+        print(f"{'vline_mixing':16s} {_fmt(res['vline_mixing'], ('n_segments', 'n_mixed'))}")
+        sk = ("recall", "precision", "iou", "shadow_fraction", "other_fraction")
+        print(f"{'silhouette':16s} {_fmt(res['silhouette'], sk)}")
+    print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

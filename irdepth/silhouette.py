@@ -1,0 +1,170 @@
+"""IR silhouette: the moving foreground of one IR frame (paper Section III.B).
+
+Background differencing: |frame − background| (slightly blurred) above a threshold, a median
+filter, a closing along rows, connected components, small components removed. Two things make
+the plain recipe fail, and the stage handles both:
+
+* **The laser band** differs from the background wherever it lands, on the wall too. Pass the
+  frame's :class:`~irdepth.types.HLine` (or a band mask): band pixels are left out of the
+  difference, and then filled from above and below, so the band neither adds a stripe of false
+  foreground on the wall nor cuts the subject in two. Without a band, components that are thin
+  and wide (the band on the wall) are dropped instead.
+* **Dark stripes** barely differ from the background (the subject and the wall behind it are
+  both nearly unlit there), so the difference leaves a hole in every dark stripe of the subject;
+  a closing along rows by about half a stripe period (``close_px``) fills them.
+
+The subject's cast shadow (stripe light blocked by the subject) differs from the background too
+and is part of the silhouette; that is expected and harmless, since it holds no V-lines
+(METHOD.md, step 2); ``irdepth.evaluate.silhouette_shadow_metrics`` measures it apart. Measured
+on the simulator's ``walk`` scene at 640×480: 98.6 % of the subject is in the silhouette; of
+the silhouette, 35 % is the cast shadow and 6 % other pixels (a one-pixel rim, the wall
+between limbs that the closing fills).
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from irdepth.errors import InputError
+from irdepth.hline import HEIGHT_PX, band_mask, check_mask, to_float_frame
+from irdepth.types import HLine
+
+__all__ = ["background_model", "ir_silhouette"]
+
+
+def background_model(frames) -> np.ndarray:
+    """The background image: the per-pixel median of frames of the empty scene.
+
+    The median of several frames also removes the laser line, which is at a different row in
+    each (METHOD.md, pitfalls).
+
+    Parameters
+    ----------
+    frames : ndarray (B, H, W) or sequence of (H, W) frames, B >= 1
+        uint8, uint16 or float (see :func:`irdepth.hline.to_float_frame`).
+
+    Returns
+    -------
+    ndarray (H, W) float32, 8-bit scale
+
+    Raises
+    ------
+    InputError
+        No frames, or frames of different sizes.
+    """
+    if isinstance(frames, np.ndarray) and frames.ndim == 3:
+        seq = [frames[i] for i in range(frames.shape[0])]
+    elif isinstance(frames, np.ndarray) and frames.ndim == 2:
+        seq = [frames]
+    else:
+        seq = list(frames)
+    if not seq:
+        raise InputError("background_model: no background frames given")
+    first = to_float_frame(seq[0], "background frame 0")
+    if len(seq) == 1:
+        return first
+    stack = np.stack([first] + [to_float_frame(f, f"background frame {i}", first.shape)
+                                for i, f in enumerate(seq[1:], 1)])
+    return np.median(stack, axis=0).astype(np.float32)
+
+
+def _odd(n: int) -> int:
+    n = int(n)
+    return n if n % 2 == 1 else n + 1
+
+
+def ir_silhouette(frame, background, *, hline: HLine | np.ndarray | None = None,
+                  threshold: float = 4.0, median_px: int = 3, close_px: int = 9,
+                  min_area_px: int = 60, band_height_px: float = HEIGHT_PX,
+                  band_margin_px: float = 2.0, thin_px: int = 20,
+                  blur_px: float = 1.0) -> np.ndarray:
+    """Foreground mask of one IR frame by background differencing.
+
+    Parameters
+    ----------
+    frame : ndarray (H, W), uint8, uint16 or float
+        The IR frame.
+    background : ndarray (H, W)
+        :func:`background_model` of the empty scene (or one frame of it).
+    hline : HLine or ndarray (H, W) bool, optional, keyword-only
+        The frame's H-line (its band, ``band_height_px`` tall plus ``band_margin_px`` on each
+        side, is ignored), or a mask of pixels to ignore. None: thin wide components are
+        dropped instead (see ``thin_px``).
+    threshold : float, keyword-only
+        Least |frame − background| after the blur, 8-bit DN (default 4: about four times the
+        noise of the blurred difference at the simulator's noise; the subject's dark stripes
+        differ from the wall's by less, the closing fills them).
+    blur_px : float, keyword-only
+        Standard deviation of the Gaussian blur of |frame − background| before the threshold,
+        pixels (default 1; 0 = none): averages the noise down so that a low threshold holds.
+    median_px : int, keyword-only
+        Size of the median filter on the mask (odd; default 3; 1 = none).
+    close_px : int, keyword-only
+        Width of the closing along rows, pixels (default 9: a little more than half the stripe
+        period of 16 px, the width of a dark stripe; 1 = none).
+    min_area_px : int, keyword-only
+        Components smaller than this are dropped (default 60).
+    band_height_px, band_margin_px : float, keyword-only
+        The ignored band around an HLine (defaults 7.5 and 2).
+    thin_px : int, keyword-only
+        Without a band: components at most this tall and at least four times as wide as tall
+        are dropped (default 20: the band, widened by the blur and the filters).
+
+    Returns
+    -------
+    ndarray (H, W) bool
+        The silhouette (subject and its cast shadow).
+
+    Raises
+    ------
+    InputError
+        Frame and background (or band mask) of different sizes, or bad parameters.
+    """
+    img = to_float_frame(frame, "frame")
+    bg = to_float_frame(background, "background")
+    if bg.shape != img.shape:
+        raise InputError(f"background is {bg.shape[1]}×{bg.shape[0]} but the frame is "
+                         f"{img.shape[1]}×{img.shape[0]}")
+    H, W = img.shape
+    if hline is None:
+        band = None
+    elif isinstance(hline, HLine):
+        band = band_mask(hline, (H, W), height_px=band_height_px, margin_px=band_margin_px)
+    else:
+        band = check_mask(hline, "hline band mask", (H, W))
+    for name, v in (("median_px", median_px), ("close_px", close_px)):
+        if int(v) < 1:
+            raise InputError(f"{name} must be >= 1, got {v!r}")
+
+    # Background differencing
+    diff = np.abs(img - bg)
+    if float(blur_px) > 0:
+        diff = cv2.GaussianBlur(diff, (0, 0), float(blur_px))
+    fg = diff > float(threshold)
+    if band is not None:
+        fg &= ~band
+    m = fg.view(np.uint8) * np.uint8(255)
+
+    # Median filter: isolated noise pixels and one-pixel slivers go.
+    if int(median_px) > 1:
+        m = cv2.medianBlur(m, _odd(median_px))
+
+    # Closing along rows: the dark stripes of the subject.
+    if int(close_px) > 1:
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((1, int(close_px)), np.uint8))
+
+    # The band itself: foreground where the column is foreground just above and just below it.
+    if band is not None and band.any():
+        reach = int(np.ceil(band_height_px + 2 * band_margin_px)) + 3
+        closed_v = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((reach, 1), np.uint8))
+        m = np.where(band, closed_v, m)
+
+    # Connected components: small ones go (and, with no band known, thin wide ones).
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= int(min_area_px)
+    if band is None:
+        hgt = stats[:, cv2.CC_STAT_HEIGHT]
+        wid = stats[:, cv2.CC_STAT_WIDTH]
+        keep &= ~((hgt <= int(thin_px)) & (wid >= 4 * hgt))
+    keep[0] = False
+    return keep[labels]
