@@ -283,7 +283,7 @@ class Renderer:
                 vis_m = np.zeros(len(near), bool)
                 vis_m[lidx] = ~self._occluded_rays(t_s, lo, ld)
                 signal[near] += p.laser_ir_dn * E * gM * vis_m
-                laser_lit[sel[near]] = vis_m & (E * gM > 0.25)
+                laser_lit[sel[near]] = vis_m & (gM > 0) & (E > 0.25)  # geometric: in the band, facing, unshadowed
         img = np.zeros(H * W)
         img[sel] = rho * signal
         img = img.reshape(H, W)
