@@ -1,0 +1,124 @@
+"""The whole pipeline on a short simulated capture: outputs, figures against the truth, errors."""
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from irdepth.cli import main as cli_main
+from irdepth.evaluate import evaluate_sequence
+from irdepth.output import OutputWriter, ReconstructionReader, read_ply
+from irdepth.pipeline import ReconstructConfig, reconstruct
+from irdepth.recording import Recording
+from irdepth.rig import default_rig
+from irdepth.sim.simulate import simulate
+
+W, H = 320, 240
+N = 24
+
+
+@pytest.fixture(scope="module")
+def rec_path(tmp_path_factory):
+    p = tmp_path_factory.mktemp("pipe") / "objects"
+    simulate(p, scene="objects", n_frames=N, rig=default_rig(W, H), n_background=3)
+    return p
+
+
+@pytest.fixture(scope="module")
+def offline(rec_path, tmp_path_factory):
+    out = tmp_path_factory.mktemp("pipe") / "out"
+    summary = reconstruct(Recording(rec_path), OutputWriter(out), config=ReconstructConfig(ply=True))
+    return out, summary
+
+
+def test_outputs_follow_the_contract(rec_path, offline):
+    out, summary = offline
+    rec = Recording(rec_path)
+    assert summary["complete"] and summary["n_ir"] == N and summary["n_vis"] == rec.n_vis
+    depth = sorted(p.name for p in (out / "depth").glob("*.png"))
+    assert depth == [f"{k:06d}.png" for k in range(rec.n_vis)]
+    lines = sorted(p.name for p in (out / "ir_lines").glob("*.png"))
+    assert lines == [f"{i:06d}.png" for i in range(N)]
+    d = cv2.imread(str(out / "depth" / "000003.png"), cv2.IMREAD_UNCHANGED)
+    assert d.dtype == np.uint16 and d.shape == (H, W)
+    li = cv2.imread(str(out / "ir_lines" / "000005.png"), cv2.IMREAD_UNCHANGED)
+    assert li.dtype == np.uint16 and li.shape == (H, W)
+    # Sparse depths are metric depths of the scene (1.5–4 m), not garbage.
+    assert (li > 0).sum() > 200 and 1500 < np.median(li[li > 0]) < 4000
+    s = json.loads((out / "summary.json").read_text())
+    assert len(s["frames"]) == N and "lines" in s["frames"][0]
+    assert not list(out.rglob(".*.tmp"))  # no half-written file left behind
+
+
+def test_point_cloud_matches_depth(offline, rec_path):
+    out, _ = offline
+    rec = Recording(rec_path)
+    pts, rgb = read_ply(out / "cloud" / "000002.ply")
+    d = cv2.imread(str(out / "depth" / "000002.png"), cv2.IMREAD_UNCHANGED)
+    assert len(pts) == int((d > 0).sum())
+    # Re-projecting the cloud lands on the pixels it came from, at their depth.
+    uv = rec.rig.vis_camera.project(pts.astype(np.float64))
+    u, v = np.round(uv[:, 0]).astype(int), np.round(uv[:, 1]).astype(int)
+    assert np.abs(pts[:, 2] - d[v, u] / 1000.0).max() < 1e-3
+    assert (rgb == rec.vis_frame(2)[v, u]).all()
+
+
+def test_causal_mode_writes_every_frame(rec_path, tmp_path):
+    s = reconstruct(Recording(rec_path), OutputWriter(tmp_path / "c"), config=ReconstructConfig(causal=True, preview=False))
+    assert s["complete"] and s["causal"]
+    assert len(list((tmp_path / "c" / "depth").glob("*.png"))) == Recording(rec_path).n_vis
+
+
+def test_frame_range(rec_path, tmp_path):
+    assert cli_main(["reconstruct", str(rec_path), "-o", str(tmp_path / "r"), "--frames", "6:13", "-q"]) == 0
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["ir_frames"] == [6, 13] and s["n_ir"] == 7
+    # VIS frames exposed with IR frames 6, 9, 12 -> k = 2, 3, 4
+    assert sorted(p.stem for p in (tmp_path / "r" / "depth").glob("*.png")) == ["000002", "000003", "000004"]
+
+
+def test_refuses_non_empty_output(rec_path, tmp_path, capsys):
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / "notes.txt").write_text("mine")
+    assert cli_main(["reconstruct", str(rec_path), "-o", str(tmp_path / "o"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "not empty" in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "o" / "notes.txt").read_text() == "mine"
+
+
+def test_bad_inputs_give_one_line(tmp_path, capsys):
+    assert cli_main(["reconstruct", str(tmp_path / "nowhere"), "-o", str(tmp_path / "o")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert cli_main(["eval", str(tmp_path / "nowhere"), str(tmp_path / "nowhere")]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_eval_writes_report_and_refuses_mismatch(offline, rec_path, tmp_path, capsys):
+    out, _ = offline
+    assert cli_main(["eval", str(out), str(rec_path), "-o", str(tmp_path / "ev")]) == 0
+    m = json.loads((tmp_path / "ev" / "metrics.json").read_text())
+    assert {"lines", "hline", "dense", "vis_mask", "per_ir", "per_vis"} <= set(m)
+    assert len(m["per_vis"]) == Recording(rec_path).n_vis
+    html = (tmp_path / "ev" / "report.html").read_text()
+    assert "dense_curves.png" in html and (tmp_path / "ev" / "dense_curves.png").stat().st_size > 1000
+    # A recording of another size does not belong to this reconstruction.
+    other = tmp_path / "other"
+    simulate(other, scene="planes", n_frames=3, rig=default_rig(160, 120), n_background=1)
+    assert cli_main(["eval", str(out), str(other), "-o", str(tmp_path / "ev2")]) == 2
+    err = capsys.readouterr().err
+    assert "covers IR frames 0:24" in err and len(err.strip().splitlines()) == 1
+
+
+def test_metrics_are_the_evaluators(offline, rec_path):
+    # The figures eval reports are recomputed here from the files, by hand, for one VIS frame.
+    out, _ = offline
+    rec = Recording(rec_path)
+    m = evaluate_sequence(ReconstructionReader(out), rec)
+    k = 4
+    d = cv2.imread(str(out / "depth" / f"{k:06d}.png"), cv2.IMREAD_UNCHANGED) / 1000.0
+    zt, mt = rec.gt_vis_depth_m(k), rec.gt_vis_mask(k)
+    fg = mt & (zt > 0)
+    cov = ((d > 0) & fg).sum() / fg.sum()
+    assert m["per_vis"][k]["coverage"] == pytest.approx(cov, abs=1e-12)
