@@ -1,0 +1,1618 @@
+"""Identification of every V-line's plane, and depth along the lines (paper Section III.C).
+
+A V-line is the image of one stripe-edge plane x = Sx − α·z (Eq. 1–3); identifying it means
+finding its α, after which every pixel of it has a depth (Eq. 6). The methods, in the paper's
+order (METHOD.md, step 4):
+
+1. **intra-frame** — where the line crosses the frame's H-line, the H-plane (β, see
+   :mod:`irdepth.hplane`) gives the depth of the crossing, and Eq. 4 its α. A crossing counts only
+   where the H-line runs on across the V-line and the V-line runs on above and below the band
+   (occluding contours and shadow boundaries are vertical edges too); the crossing's position is
+   a line fit to several H-line columns and several V-line rows around it.
+2. **inter-frame**, forward then backward in time — an unidentified line inherits the α of the
+   line of the same polarity, in the neighbouring frame, that shares its rows at nearly the same
+   columns (within a fraction of the line spacing); the score (shared fraction of its rows ×
+   proximity) must pass a credibility threshold, and a second candidate with another α nearly as
+   good makes it refuse.
+3. **line counting** — (a) both row neighbours identified and implying the same α: the line
+   takes it; (b) one neighbour identified and that neighbour's other-side neighbour too,
+   consistently, with the line of similar length, parallel to the neighbour and at the spacing
+   the pair shows: the line takes the next plane's α. Neighbours must run side by side along
+   most of both lines, and the depth that the α gives must continue the neighbour's.
+4. **inter-frame again**, forward and backward, to carry the counted lines across frames.
+
+The ways this goes wrong were found on the simulator's ground truth, and each has a check:
+
+* *surface swaps* — an arm moving in front of the torso puts a line of another plane, a whole
+  period away, where a torso line was: a parent whose children lie side by side in the same rows
+  passes its α to none but the best (:func:`_no_split`);
+* *disagreeing chains* — backward tracking overrides what forward tracking gave when its chain of
+  frames back to a crossing is shorter, and leaves the line unidentified when the two chains are
+  about as long (``link_hop_margin``);
+* *occluding contours* — where the H-line jumps right at a V-line the line is an occluder's
+  outline, not a stripe edge: it is marked, the mark is tracked, and it is never identified;
+* *duplicates* — two lines of one α side by side in the same rows cannot both be right; the one
+  with the weaker evidence loses its α (``unique_planes``).
+
+Beyond the paper, each switchable (:class:`IdentifyConfig`):
+
+* a **plane catalogue** (:class:`PlaneCatalogue`): α of the crossings cluster at one value per
+  stripe edge over the sequence; the catalogue is learnt on the fly (per polarity; clusters with
+  support, and a smooth lattice α(k) over the stripe index k fitted to them), identified α are
+  snapped to (and so refined by) its planes — averaging many crossings removes the row error of a
+  single one —, identifications that fit no plane are refused, and counting steps to the
+  neighbour's next catalogue plane;
+* **sweep prediction** (:class:`irdepth.hplane.SweepTracker`): β predicted from the fitted sweep
+  when the subject hides the reference strip (flagged ``beta_predicted``), and a strip reading
+  that contradicts a well-fitted sweep replaced by the prediction.
+
+Streaming, bounded memory: :class:`Identifier` holds a window of ``lag`` frames (about one sweep
+period offline, 0 in ``causal`` mode), re-solves it on every new frame, and emits the oldest frame
+once it leaves the window; the emitted frame's α stay fixed and seed the next frames.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, fields
+
+import cv2
+import numpy as np
+
+from irdepth.errors import InputError
+from irdepth.hplane import SweepTracker, hline_depth_m, rays_at, strip_beta
+from irdepth.rig import Rig
+from irdepth.types import (METHOD_COUNTING, METHOD_INTER_AGAIN, METHOD_INTER_BACKWARD,
+                           METHOD_INTER_FORWARD, METHOD_INTRA, METHOD_NAMES, METHOD_NONE, HLine,
+                           VLines)
+
+__all__ = ["IdentifyConfig", "FrameLines", "Identifier", "PlaneCatalogue", "line_depth_m",
+           "hline_depth_m", "sparse_depth_image", "frame_counts", "identify_sequence"]
+
+
+_NO_HOPS = 1 << 20
+"""Hop count of an unidentified line."""
+
+# ----------------------------------------------------------------------------------------------
+# Configuration and result
+# ----------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class IdentifyConfig:
+    """Every switch and threshold of the identification.
+
+    Lengths are in IR pixels; "spacing" is the median column distance between neighbouring lines
+    of one polarity, measured on the frames themselves; "step" is the α difference between
+    neighbouring stripe edges, learnt from the identified lines.
+    """
+
+    # -- methods (paper order), and what goes beyond the paper --------------------------------
+    intra: bool = True
+    """Intra-frame identification from H-line crossings (Eq. 4)."""
+    inter: bool = True
+    """Inter-frame tracking, forward then backward in time (backward only offline)."""
+    counting: bool = True
+    """Line counting from identified neighbours."""
+    inter_again: bool = True
+    """Inter-frame tracking once more after counting."""
+    catalogue: bool = True
+    """Learn the catalogue of V-planes; snap, refine and check identified α against it."""
+    sweep_prediction: bool = True
+    """Fit the mirror's sweep; predict β when the reference strip is hidden."""
+    causal: bool = False
+    """Live mode: use only past frames (no backward tracking, no lag)."""
+    lag_frames: int | None = None
+    """Frames held before a frame is final (offline); None: one sweep period,
+    ceil(ir_fps / sweep_hz), or 15 if the rig gives no sweep rate. Ignored when causal."""
+
+    # -- H-plane --------------------------------------------------------------------------------
+    strip_agree_px: float = 1.0
+    """A strip column agrees with the others if its β is within this many rows (Δβ·fy)."""
+    strip_min_columns: int = 3
+    """Fewest agreeing strip columns for a measured β."""
+    strip_min_fraction: float = 0.3
+    """Fewest agreeing strip columns, as a fraction of the strip's width."""
+    sweep_max_rms_px: float = 1.0
+    """A sweep fit whose robust RMS residual exceeds this many rows is not used."""
+    sweep_check_px: float = 4.0
+    """A measured β farther than this many rows from a good sweep fit is replaced by the
+    prediction (the subject in front of the strip but outside the silhouette)."""
+    sweep_refit_every: int = 10
+    """Refit the sweep after this many new measurements."""
+    sweep_max_samples: int = 600
+    """Measurements held for the sweep fit (bounded memory)."""
+
+    # -- intra-frame crossings ------------------------------------------------------------------
+    cross_vline_margin_px: float = 5.0
+    """The V-line must run on at least this many rows above and below the crossing."""
+    cross_hline_margin_px: int = 3
+    """The H-line must be found in this many columns on each side of the crossing."""
+    cross_hline_max_step_px: float = 1.0
+    """…with row steps between neighbouring columns no larger than this (no depth edge)."""
+    cross_fit_cols: int = 3
+    """H-line columns on each side fitted by a line to place the crossing."""
+    cross_fit_rows: int = 4
+    """V-line rows on each side fitted by a line to place the crossing."""
+    bridge_gap_px: int = 12
+    """V-line pieces above and below the laser band are one line across a gap up to this."""
+    bridge_col_px: float = 1.0
+    """…if the lower piece starts within this many columns of the upper piece's extrapolation."""
+
+    # -- inter-frame ----------------------------------------------------------------------------
+    link_max_shift: float = 0.4
+    """Largest column shift of a line between frames, as a fraction of the spacing."""
+    link_mean_shift: float = 0.5
+    """Largest mean column shift over the shared rows, as a fraction of ``link_max_shift``."""
+    link_min_overlap: int = 3
+    """Fewest shared rows for a parent."""
+    link_min_score: float = 0.5
+    """Credibility threshold of a parent's score: the shared rows as a fraction of the child's
+    rows, times 1 − (mean shift / largest shift)², 0..1."""
+    link_ambiguity: float = 0.8
+    """A parent is refused if a candidate with another α scores at least this fraction of it."""
+    link_hop_margin: int = 1
+    """Backward tracking overrides a forward-tracked α it disagrees with when its chain of frames
+    from a crossing is shorter by at least this many frames; chains closer than that leave the
+    line unidentified."""
+
+    # -- line counting --------------------------------------------------------------------------
+    count_max_gap: float = 0.8
+    """Two lines are row neighbours if their column gap is below this fraction of the spacing."""
+    count_min_shared: float = 0.5
+    """…and they share at least this fraction of the longer line's rows."""
+    count_consistency: float = 0.3
+    """Two α implied for one line agree within this fraction of a step."""
+    count_max_chain: int = 1000
+    """Counting extends from a counted line only while the chain of counted lines back to a
+    line identified otherwise is shorter than this."""
+    count_extrapolate: bool = True
+    """Rule (b): extrapolate from one identified neighbour and its other-side neighbour (rule
+    (a), both neighbours, is always used)."""
+    count_length_ratio: float = 0.5
+    """Rule (b): the line and its neighbour differ in length by at most this factor."""
+    count_parallel: float = 0.2
+    """Rule (b): standard deviation of the column gap to the neighbour, fraction of the spacing."""
+    count_spacing_tol: float = 0.35
+    """Rule (b): relative difference between the line's gap and the neighbours' gap."""
+    count_continuity: float = 0.5
+    """The line's depth with the implied α must lie within this fraction of one plane step's
+    depth change from the neighbour's depth."""
+    count_max_iter: int = 100
+    """Counting sweeps outward from identified lines at most this many times per frame."""
+
+    contours: bool = True
+    """Mark lines where the H-line jumps right at the line (occluding contours: vertical edges
+    that are no stripe edges), carry the mark along the tracking, and identify none of them."""
+    unique_planes: bool = True
+    """Refuse one of two lines of the same α side by side in the same rows (see
+    ``Identifier._unique``)."""
+
+    # -- plane catalogue ------------------------------------------------------------------------
+    cat_join: float = 0.3
+    """A crossing joins a catalogue plane within this fraction of a step."""
+    cat_snap: float = 0.3
+    """An identified α is snapped to a trusted plane within this fraction of a step."""
+    cat_min_support: int = 4
+    """Crossings a catalogue plane needs to be trusted."""
+    cat_buffer: int = 64
+    """Crossings remembered per plane (its α is their median)."""
+    cat_max_planes: int = 1024
+    """Planes remembered per polarity (the least supported are forgotten first)."""
+    cat_lattice: bool = True
+    """Fit the catalogue's planes of each polarity as a smooth function of their index (the
+    screen's stripes are equally spaced): every plane then gets the precision of all
+    crossings, and clusters off the lattice are not trusted (see :class:`PlaneCatalogue`)."""
+    cat_lattice_tol: float = 0.15
+    """Largest residual of a cluster on the lattice, fraction of a step."""
+    cat_extend: int = 2
+    """Planes beyond the crossed range that the lattice vouches for, on each side."""
+    steps_min_samples: int = 5
+    """Neighbouring identified pairs needed, per polarity, before the α step is trusted
+    (line counting waits until then)."""
+
+    # -- confidence -----------------------------------------------------------------------------
+    outline_px: float = 3.0
+    """Line pixels closer than this to the silhouette's outline get a lower confidence."""
+    outline_min_confidence: float = 0.1
+    """Confidence of a line pixel right on the outline."""
+    method_confidence: tuple[float, ...] = (0.0, 1.0, 0.95, 0.95, 0.8, 0.9, 0.9)
+    """Confidence factor of each METHOD_* (none, intra, forward, backward, counting, again,
+    catalogue)."""
+
+    def __post_init__(self) -> None:
+        def fail(name, why):
+            raise InputError(f"IdentifyConfig.{name}: {why}, got {getattr(self, name)!r}")
+
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.type in ("bool",) and not isinstance(v, bool):
+                fail(f.name, "expected true or false")
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                if not math.isfinite(v) or v < 0:
+                    fail(f.name, "must be a finite non-negative number")
+        if self.lag_frames is not None and (isinstance(self.lag_frames, bool) or not isinstance(self.lag_frames, int)):
+            fail("lag_frames", "expected an integer or None")
+        for name in ("link_min_score", "link_ambiguity", "count_min_shared", "outline_min_confidence"):
+            if getattr(self, name) > 1:
+                fail(name, "must be at most 1")
+        if len(self.method_confidence) != len(METHOD_NAMES):
+            fail("method_confidence", f"expected {len(METHOD_NAMES)} factors")
+        for name in ("cat_min_support", "cat_buffer", "cat_max_planes", "strip_min_columns",
+                     "sweep_refit_every", "sweep_max_samples"):
+            if getattr(self, name) < 1:
+                fail(name, "must be at least 1")
+
+
+@dataclass
+class FrameLines:
+    """The identified V-lines and the H-line of one IR frame.
+
+    Attributes
+    ----------
+    index : int
+        IR frame index.
+    hline : HLine
+    beta : float
+        The frame's H-plane (y − My = β·z); NaN if neither measured nor predicted.
+    beta_predicted : bool
+        Whether β comes from the sweep model rather than the reference strip.
+    vlines : VLines
+        The segments as detected (S segments, N pixels).
+    alpha : ndarray (S,) float64
+        α of each segment's plane (Eq. 3), NaN = unidentified.
+    method : ndarray (S,) int8
+        How each segment was identified (``METHOD_*`` of :mod:`irdepth.types`).
+    confidence : ndarray (N,) float32
+        Per line pixel, 0..1: the method's factor times a factor that falls towards the
+        silhouette's outline (where pixels mix depths); 0 where unidentified.
+    rejected : dict
+        Counts of refusals: ``crossings`` (crossings that failed the checks), ``catalogue``
+        (identifications that fit no catalogue plane), ``counting`` (counting candidates that
+        failed the checks), ``conflicts`` (lines whose forward and backward chains disagreed),
+        ``duplicates`` (lines that lost their α to a line of the same α beside them), ``beta``
+        (strip readings replaced by the sweep prediction).
+
+    Notes
+    -----
+    The catalogue snaps and refines α but the method recorded is the one that identified the
+    line; ``METHOD_CATALOGUE`` is not produced.
+    """
+
+    index: int
+    hline: HLine
+    beta: float
+    beta_predicted: bool
+    vlines: VLines
+    alpha: np.ndarray
+    method: np.ndarray
+    confidence: np.ndarray
+    rejected: dict = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------------------------
+# Depth on lines
+# ----------------------------------------------------------------------------------------------
+
+def _check_vlines(vlines: VLines, rig: Rig, what: str = "vlines") -> None:
+    st = np.asarray(vlines.start)
+    n = len(vlines.row)
+    if st.ndim != 1 or len(st) < 1 or st[0] != 0 or st[-1] != n or np.any(np.diff(st) < 0):
+        raise InputError(f"{what}: start offsets must rise from 0 to the pixel count {n}")
+    if len(vlines.col_px) != n:
+        raise InputError(f"{what}: {len(vlines.col_px)} columns for {n} rows")
+    if len(vlines.polarity) != len(st) - 1:
+        raise InputError(f"{what}: {len(vlines.polarity)} polarities for {len(st) - 1} segments")
+    H, W = rig.ir_camera.shape
+    if n:
+        r = np.asarray(vlines.row)
+        c = np.asarray(vlines.col_px, np.float64)
+        if r.min() < 0 or r.max() >= H:
+            raise InputError(f"{what}: rows outside the IR image (0..{H - 1})")
+        if not np.all(np.isfinite(c)) or c.min() < -0.5 or c.max() > W - 0.5:
+            raise InputError(f"{what}: columns outside the IR image or not finite (0..{W - 1})")
+    if len(vlines.polarity) and not np.all(np.isin(vlines.polarity, (-1, 1))):
+        raise InputError(f"{what}: polarity must be +1 or -1")
+
+
+def line_depth_m(vlines: VLines, alpha: np.ndarray, rig: Rig) -> np.ndarray:
+    """Depth of every line pixel from its segment's plane: z = Sx / (vx/vz + α) (Eq. 6).
+
+    Parameters
+    ----------
+    vlines : VLines
+        S segments, N pixels.
+    alpha : ndarray (S,) float
+        α per segment, NaN = unidentified.
+    rig : Rig
+
+    Returns
+    -------
+    ndarray (N,) float64
+        z in metres; NaN for unidentified segments and where the ray misses the plane in front
+        of the camera.
+    """
+    a = np.asarray(alpha, np.float64)
+    if a.shape != (vlines.n_segments,):
+        raise InputError(f"alpha: shape {a.shape} does not match the {vlines.n_segments} segments")
+    n = len(vlines.row)
+    if n == 0:
+        return np.zeros(0)
+    vx = rays_at(rig, vlines.col_px, vlines.row)[:, 0]
+    ap = a[vlines.segment_of_pixel]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = rig.sx_m / (vx + ap)
+    return np.where(np.isfinite(z) & (z > 0), z, np.nan)
+
+
+def sparse_depth_image(frame_lines: FrameLines, rig: Rig) -> np.ndarray:
+    """The sparse depth of a frame as a depth image (RECORDING.md ``ir_lines/``).
+
+    Identified line pixels (at their rounded column) and H-line pixels (at their rounded row)
+    get their depth in millimetres; where both fall on one pixel the V-line wins.
+
+    Returns
+    -------
+    ndarray (H, W) uint16
+        Depth in mm (scale 1000), 0 = none.
+    """
+    H, W = rig.ir_camera.shape
+    out = np.zeros((H, W), np.uint16)
+    fl = frame_lines
+    if np.isfinite(fl.beta):
+        zh = hline_depth_m(fl.hline, fl.beta, rig)
+        c = np.flatnonzero(np.isfinite(zh))
+        r = np.clip(np.round(fl.hline.row_px[c]).astype(np.int64), 0, H - 1)
+        out[r, c] = np.clip(np.round(zh[c] * 1000.0), 1, 65535).astype(np.uint16)
+    z = line_depth_m(fl.vlines, fl.alpha, rig)
+    ok = np.isfinite(z)
+    if ok.any():
+        r = fl.vlines.row[ok].astype(np.int64)
+        c = np.clip(np.round(fl.vlines.col_px[ok]).astype(np.int64), 0, W - 1)
+        out[r, c] = np.clip(np.round(z[ok] * 1000.0), 1, 65535).astype(np.uint16)
+    return out
+
+
+def frame_counts(frame_lines: FrameLines) -> dict:
+    """Per-frame counts for ``summary.json``.
+
+    Returns
+    -------
+    dict
+        ``lines`` (segments found), ``line_pixels``, ``identified`` (segments),
+        ``identified_pixels``, ``by_method`` (segments per method name), ``rejected`` (see
+        :class:`FrameLines`), ``hline_columns``, ``beta_known``, ``beta_predicted``.
+    """
+    fl = frame_lines
+    m = np.asarray(fl.method)
+    ident = np.isfinite(np.asarray(fl.alpha))
+    lengths = fl.vlines.length
+    by = {METHOD_NAMES[k]: int((m == k).sum()) for k in METHOD_NAMES if k != METHOD_NONE}
+    return dict(lines=int(fl.vlines.n_segments), line_pixels=int(len(fl.vlines.row)),
+                identified=int(ident.sum()), identified_pixels=int(lengths[ident].sum()),
+                by_method=by, rejected={k: int(v) for k, v in fl.rejected.items()},
+                hline_columns=int(np.isfinite(fl.hline.row_px).sum()),
+                beta_known=bool(np.isfinite(fl.beta)), beta_predicted=bool(fl.beta_predicted))
+
+
+# ----------------------------------------------------------------------------------------------
+# Plane catalogue
+# ----------------------------------------------------------------------------------------------
+
+class _Plane:
+    __slots__ = ("values", "count", "centre")
+
+    def __init__(self, alpha: float, buffer: int):
+        self.values: deque[float] = deque([alpha], maxlen=buffer)
+        self.count = 1
+        self.centre = alpha
+
+    def add(self, alpha: float) -> None:
+        self.values.append(alpha)
+        self.count += 1
+        self.centre = float(np.median(self.values))
+
+
+@dataclass(frozen=True)
+class _Lattice:
+    """α of the planes of one polarity as a smooth function of their index: a + b·k + c·k²."""
+
+    coef: tuple[float, float, float]
+    k_lo: int
+    k_hi: int
+    rms: float
+    n_planes: int
+
+    def alpha(self, k: np.ndarray) -> np.ndarray:
+        a, b, c = self.coef
+        k = np.asarray(k, np.float64)
+        return a + b * k + c * k * k
+
+
+class PlaneCatalogue:
+    """The V-planes seen so far, per polarity, learnt from intra-frame crossings.
+
+    Crossings are clustered per polarity: each cluster (one stripe edge) keeps its last
+    ``buffer`` α and their median. With ``lattice`` the clusters of one polarity are also fitted
+    by a smooth function of their index k (α = a + b·k + c·k²: the stripes of the screen are
+    equally spaced, and the quadratic term absorbs a screen that is not parallel to the image
+    plane); then every plane's α comes from all crossings of its polarity at once, which removes
+    the row error of single crossings even for planes crossed only a few times, and planes the
+    crossings have not yet reached (up to ``extend`` indices beyond) are known too. Clusters the
+    lattice does not fit are spurious (crossings at contours) and are not trusted. Without a
+    valid lattice, a cluster with at least ``min_support`` crossings is trusted.
+
+    Parameters
+    ----------
+    join, snap : float
+        Fractions of a step (see :class:`IdentifyConfig` ``cat_join``, ``cat_snap``).
+    min_support, buffer, max_planes : int
+    lattice : bool
+        Fit the lattice (see above).
+    lattice_tol : float
+        Largest residual of a cluster that the lattice fits, fraction of a step.
+    extend : int
+        Planes beyond the crossed range that the lattice vouches for, on each side.
+    """
+
+    def __init__(self, *, join: float = 0.3, snap: float = 0.3, min_support: int = 4,
+                 buffer: int = 64, max_planes: int = 1024, lattice: bool = True,
+                 lattice_tol: float = 0.15, extend: int = 2):
+        self.join, self.snap_frac = join, snap
+        self.min_support, self.buffer, self.max_planes = min_support, buffer, max_planes
+        self.use_lattice, self.lattice_tol, self.extend = lattice, lattice_tol, extend
+        self.planes: dict[int, list[_Plane]] = {1: [], -1: []}
+        self.lattice: dict[int, _Lattice | None] = {1: None, -1: None}
+        self._trusted: dict[int, np.ndarray] = {1: np.zeros(0), -1: np.zeros(0)}
+
+    # -- learning ---------------------------------------------------------------------------
+    def add(self, alpha: np.ndarray, polarity: np.ndarray, step: float) -> None:
+        """Add crossing α (K,) of polarities (K,); ``step`` is the current plane step."""
+        if not (np.isfinite(step) and step > 0):
+            return
+        tol = self.join * step
+        for a, p in zip(np.asarray(alpha, float), np.asarray(polarity, int)):
+            if not np.isfinite(a):
+                continue
+            lst = self.planes[1 if p > 0 else -1]
+            best, bd = None, tol
+            for pl in lst:
+                d = abs(pl.centre - a)
+                if d <= bd:
+                    best, bd = pl, d
+            if best is None:
+                lst.append(_Plane(float(a), self.buffer))
+            else:
+                best.add(float(a))
+        for p in (1, -1):
+            self._tidy(p, tol)
+            self.lattice[p] = self._fit_lattice(p, step) if self.use_lattice else None
+            self._trusted[p] = self._trusted_of(p)
+
+    def _tidy(self, p: int, tol: float) -> None:
+        lst = sorted(self.planes[p], key=lambda pl: pl.centre)
+        merged: list[_Plane] = []
+        for pl in lst:
+            if merged and pl.centre - merged[-1].centre <= tol:
+                keep, other = (merged[-1], pl) if merged[-1].count >= pl.count else (pl, merged[-1])
+                for v in other.values:
+                    keep.values.append(v)
+                keep.count += other.count
+                keep.centre = float(np.median(keep.values))
+                merged[-1] = keep
+            else:
+                merged.append(pl)
+        if len(merged) > self.max_planes:
+            merged.sort(key=lambda pl: -pl.count)
+            merged = sorted(merged[:self.max_planes], key=lambda pl: pl.centre)
+        self.planes[p] = merged
+
+    def _fit_lattice(self, p: int, step: float) -> _Lattice | None:
+        # Planes crossed at least twice (a single crossing may be an outline's).
+        pls = [pl for pl in self.planes[p] if pl.count >= 2]
+        if len(pls) < 4:
+            return None
+        c = np.array([pl.centre for pl in pls])
+        w = np.sqrt(np.minimum([pl.count for pl in pls], 50.0))
+        period = 2.0 * step
+        d = np.diff(c)
+        near = d[(d > 0.6 * period) & (d < 1.4 * period)]
+        if len(near) >= 2:
+            period = float(np.median(near))
+        i0 = int(np.argmax(w))
+        coef = np.array([c[i0], -period, 0.0])   # α falls as k rises: k counts to the right
+        ks = np.arange(-200, 201)
+        used = np.zeros(len(c), bool)
+        for radius in (3, 6, 12, 24, 400):
+            grid = coef[0] + coef[1] * ks + coef[2] * ks * ks
+            k = ks[np.argmin(np.abs(c[:, None] - grid[None, :]), axis=1)]
+            pred = coef[0] + coef[1] * k + coef[2] * k * k
+            res = np.abs(c - pred)
+            used = (np.abs(k - k[i0]) <= radius) & (res <= 0.35 * period)
+            if used.sum() < 3:
+                return None
+            deg = 2 if np.ptp(k[used]) >= 6 and used.sum() >= 5 else 1
+            A = np.vander(k[used].astype(np.float64), deg + 1, increasing=True)
+            sol, *_ = np.linalg.lstsq(A * w[used, None], c[used] * w[used], rcond=None)
+            coef = np.zeros(3)
+            coef[:deg + 1] = sol
+        grid = coef[0] + coef[1] * ks + coef[2] * ks * ks
+        k = ks[np.argmin(np.abs(c[:, None] - grid[None, :]), axis=1)]
+        res = np.abs(c - (coef[0] + coef[1] * k + coef[2] * k * k))
+        inl = res <= self.lattice_tol * step
+        if inl.sum() < 4 or np.ptp(k[inl]) < 3 or len(np.unique(k[inl])) < 4:
+            return None
+        rms = float(np.sqrt(np.average(res[inl] ** 2, weights=w[inl] ** 2)))
+        if not coef[1] < 0 or rms > 0.5 * self.lattice_tol * step:
+            return None
+        return _Lattice(coef=(float(coef[0]), float(coef[1]), float(coef[2])),
+                        k_lo=int(k[inl].min()), k_hi=int(k[inl].max()), rms=rms,
+                        n_planes=int(inl.sum()))
+
+    def _trusted_of(self, p: int) -> np.ndarray:
+        lat = self.lattice[p]
+        if lat is not None:
+            k = np.arange(lat.k_lo - self.extend, lat.k_hi + self.extend + 1)
+            return np.sort(lat.alpha(k))
+        return np.array(sorted(pl.centre for pl in self.planes[p] if pl.count >= self.min_support))
+
+    # -- use --------------------------------------------------------------------------------
+    def trusted(self, polarity: int) -> np.ndarray:
+        """Sorted α of the trusted planes of one polarity."""
+        return self._trusted[1 if polarity > 0 else -1]
+
+    @property
+    def n_trusted(self) -> int:
+        return len(self._trusted[1]) + len(self._trusted[-1])
+
+    def steps(self) -> dict[int, float] | None:
+        """α steps from an edge of each polarity to the next edge on its right, from the
+        trusted planes (None if there are too few)."""
+        a = [(c, 1) for c in self.trusted(1)] + [(c, -1) for c in self.trusted(-1)]
+        if len(a) < 6:
+            return None
+        a.sort()
+        out: dict[int, list[float]] = {1: [], -1: []}
+        for (lo, plo), (hi, phi) in zip(a[:-1], a[1:]):
+            if plo != phi:
+                out[phi].append(hi - lo)  # the edge at hi has the edge at lo on its right
+        res = {}
+        for p in (1, -1):
+            if len(out[p]) < 2:
+                return None
+            res[p] = float(np.median(out[p]))
+        # Consecutive trusted planes of alternating polarity one step apart; a gap (a plane not
+        # yet trusted) shows as a step three times too long, which the median ignores.
+        return res
+
+    def snap(self, alpha: np.ndarray, polarity: np.ndarray, step: float, period: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """Snap α to trusted planes.
+
+        Returns
+        -------
+        alpha : ndarray (K,)
+            The plane's α where snapped, the input elsewhere (NaN where rejected).
+        status : ndarray (K,) int8
+            1 snapped; 0 no trusted plane near and none excluded (kept as is); −1 rejected:
+            no plane of that polarity fits although the catalogue covers that α (its two
+            neighbouring trusted planes leave no room for another), or it fits a plane of the
+            other polarity.
+        """
+        a = np.asarray(alpha, np.float64).copy()
+        pol = np.asarray(polarity)
+        status = np.zeros(len(a), np.int8)
+        tol = self.snap_frac * step
+        for p in (1, -1):
+            sel = np.flatnonzero((pol == p) & np.isfinite(a))
+            if len(sel) == 0:
+                continue
+            c = self.trusted(p)
+            other = self.trusted(-p)
+            x = a[sel]
+            if len(c):
+                k = np.searchsorted(c, x)
+                lo = np.clip(k - 1, 0, len(c) - 1)
+                hi = np.clip(k, 0, len(c) - 1)
+                dlo, dhi = np.abs(x - c[lo]), np.abs(x - c[hi])
+                near = np.where(dlo <= dhi, lo, hi)
+                d = np.minimum(dlo, dhi)
+                snapped = d <= tol
+                covered = (k > 0) & (k < len(c)) & ((c[hi] - c[lo]) <= 1.5 * period)
+            else:
+                snapped = np.zeros(len(x), bool)
+                covered = np.zeros(len(x), bool)
+                near = np.zeros(len(x), np.int64)
+            wrong = np.zeros(len(x), bool)
+            if len(other):
+                j = np.clip(np.searchsorted(other, x), 1, len(other)) - 1
+                d_o = np.minimum(np.abs(x - other[j]), np.abs(x - other[np.minimum(j + 1, len(other) - 1)]))
+                wrong = (d_o <= tol) & ~snapped
+            rej = (~snapped & covered) | wrong
+            if len(c):
+                a[sel[snapped]] = c[near[snapped]]
+            a[sel[rej]] = np.nan
+            status[sel[snapped]] = 1
+            status[sel[rej]] = -1
+        return a, status
+
+    def next_plane(self, alpha: np.ndarray, polarity: np.ndarray, direction: int,
+                   step: float) -> np.ndarray:
+        """α of the trusted plane of ``polarity`` next to ``alpha`` towards the right
+        (direction +1: lower α) or the left (−1), NaN if none within two steps."""
+        out = np.full(len(alpha), np.nan)
+        for p in (1, -1):
+            sel = np.flatnonzero(np.asarray(polarity) == p)
+            c = self.trusted(p)
+            if len(sel) == 0 or len(c) == 0:
+                continue
+            x = np.asarray(alpha, np.float64)[sel] - direction * 0.5 * step
+            if direction > 0:   # largest c below x
+                k = np.searchsorted(c, x) - 1
+                ok = k >= 0
+            else:               # smallest c above x
+                k = np.searchsorted(c, x, side="right")
+                ok = k < len(c)
+            v = np.where(ok, c[np.clip(k, 0, len(c) - 1)], np.nan)
+            v = np.where(np.abs(v - x) <= 2.0 * step, v, np.nan)
+            out[sel] = v
+        return out
+
+
+# ----------------------------------------------------------------------------------------------
+# One frame's prepared data
+# ----------------------------------------------------------------------------------------------
+
+class _Frame:
+    """A frame's lines prepared for identification: internal lines (segments bridged across the
+    laser band), per-line and per-pixel data, row neighbours, the link to the previous frame."""
+
+    def __init__(self, index: int, hline: HLine, vlines: VLines, silhouette: np.ndarray,
+                 rig: Rig, cfg: IdentifyConfig):
+        self.index = index
+        self.hline = hline
+        self.vlines = vlines
+        self.beta = float("nan")
+        self.beta_predicted = False
+        self.rejected = dict(crossings=0, catalogue=0, counting=0, conflicts=0, duplicates=0, beta=0)
+        H, W = rig.ir_camera.shape
+        sil = silhouette
+        S = vlines.n_segments
+        rows = np.asarray(vlines.row, np.int64)
+        cols = np.asarray(vlines.col_px, np.float64)
+        seg = vlines.segment_of_pixel
+        ci = np.clip(np.round(cols).astype(np.int64), 0, W - 1)
+
+        # Silhouette regions and distance to the outline of every line pixel.
+        sil8 = sil.astype(np.uint8)
+        _, lab = cv2.connectedComponents(sil8, connectivity=8)
+        pix_label = lab[rows, ci] if len(rows) else np.zeros(0, np.int64)
+        if len(rows):
+            d_in = cv2.distanceTransform(sil8, cv2.DIST_L2, 3)
+            d_out = cv2.distanceTransform(1 - sil8, cv2.DIST_L2, 3)
+            outline = np.where(sil[rows, ci], d_in[rows, ci], d_out[rows, ci])
+        else:
+            outline = np.zeros(0)
+
+        # Bridge segments cut by the laser band into one internal line.
+        line_of_seg = self._bridge(vlines, hline, pix_label, cfg)
+        L = int(line_of_seg.max()) + 1 if S else 0
+        self.line_of_seg = line_of_seg
+        pl = line_of_seg[seg] if len(rows) else np.zeros(0, np.int64)
+        order = np.lexsort((rows, pl))
+        self.p_line = pl[order]
+        self.p_row = rows[order]
+        self.p_col = cols[order]
+        self.p_seg = seg[order]
+        self.p_label = pix_label[order]
+        self.p_outline = outline[order]
+        self.p_vx = rays_at(rig, self.p_col, self.p_row)[:, 0] if len(rows) else np.zeros(0)
+        self.order = order
+        self.n_lines = L
+        self.l_start = np.searchsorted(self.p_line, np.arange(L + 1)) if L else np.zeros(1, np.int64)
+        self.l_n = np.diff(self.l_start)
+        pol_seg = np.asarray(vlines.polarity, np.int8)
+        self.l_pol = np.zeros(L, np.int8)
+        if S:
+            self.l_pol[line_of_seg] = pol_seg
+        self.l_rmin = np.full(L, 0, np.int64)
+        self.l_rmax = np.full(L, -1, np.int64)
+        if L:
+            self.l_rmin = self.p_row[self.l_start[:-1]]
+            self.l_rmax = self.p_row[self.l_start[1:] - 1]
+            mid = self.l_start[:-1] + self.l_n // 2
+            self.l_label = self.p_label[mid]
+            self.l_col = np.bincount(self.p_line, self.p_col, minlength=L) / np.maximum(self.l_n, 1)
+        else:
+            self.l_label = np.zeros(0, np.int64)
+            self.l_col = np.zeros(0)
+        self.spacing_px = self._spacing()
+        # State
+        self.alpha_intra = np.full(L, np.nan)
+        self.contour_intra = np.zeros(L, bool)
+        self.alpha = np.full(L, np.nan)
+        self.method = np.zeros(L, np.int8)
+        self.hops = np.full(L, _NO_HOPS, np.int32)   # frames to the nearest crossing
+        self.blocked = np.zeros(L, bool)             # chains disagreed: no tracking into it
+        self.link = None  # set by the identifier (to the previous frame)
+        self.nb = None    # row neighbours, set by the identifier (needs the spacing)
+
+    # -- preparation ------------------------------------------------------------------------
+    @staticmethod
+    def _bridge(vl: VLines, hl: HLine, pix_label: np.ndarray, cfg: IdentifyConfig) -> np.ndarray:
+        S = vl.n_segments
+        parent = np.arange(S)
+        if S < 2 or cfg.bridge_gap_px <= 0:
+            return parent
+        st = vl.start
+        r0 = vl.row[st[:-1]].astype(np.int64)
+        r1 = vl.row[st[1:] - 1].astype(np.int64)
+        c0 = vl.col_px[st[:-1]]
+        c1 = vl.col_px[st[1:] - 1]
+        k = np.minimum(4, vl.length - 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            slope_end = np.where(k > 0, (c1 - vl.col_px[st[1:] - 1 - k]) / np.maximum(k, 1), 0.0)
+            slope_beg = np.where(k > 0, (vl.col_px[st[:-1] + k] - c0) / np.maximum(k, 1), 0.0)
+        lab_beg = pix_label[st[:-1]]
+        lab_end = pix_label[st[1:] - 1]
+        W = len(hl.row_px)
+        hrow = hl.row_px[np.clip(np.round(c1).astype(np.int64), 0, W - 1)]
+        gap = r0[None, :] - r1[:, None]                                       # (upper, lower)
+        ok = (gap > 1) & (gap <= cfg.bridge_gap_px + 1)
+        ok &= vl.polarity[:, None] == vl.polarity[None, :]
+        ok &= lab_end[:, None] == lab_beg[None, :]
+        ok &= np.isfinite(hrow)[:, None] & (hrow[:, None] >= r1[:, None] - 1) & (hrow[:, None] <= r0[None, :] + 1)
+        pred = c1[:, None] + slope_end[:, None] * gap
+        pred2 = c0[None, :] - slope_beg[None, :] * gap
+        err = 0.5 * (np.abs(pred - c0[None, :]) + np.abs(pred2 - c1[:, None]))
+        ok &= err <= cfg.bridge_col_px + 0.05 * gap
+        if not ok.any():
+            return parent
+        err = np.where(ok, err, np.inf)
+        used_lower = set()
+        for u in np.argsort(err.min(axis=1)):
+            if not np.isfinite(err[u].min()):
+                break
+            lo = int(np.argmin(err[u]))
+            if lo in used_lower:
+                continue
+            used_lower.add(lo)
+            # union
+            a, b = u, lo
+            while parent[a] != a:
+                a = parent[a]
+            while parent[b] != b:
+                b = parent[b]
+            parent[b] = a
+        for s in range(S):
+            a = s
+            while parent[a] != a:
+                a = parent[a]
+            parent[s] = a
+        _, line = np.unique(parent, return_inverse=True)
+        return line.astype(np.int64)
+
+    def _spacing(self) -> float:
+        """Median column distance between neighbouring lines of one polarity in one row."""
+        if len(self.p_row) < 4:
+            return float("nan")
+        pol = self.l_pol[self.p_line].astype(np.int64)
+        o = np.lexsort((self.p_col, self.p_row, self.p_label, pol))
+        same = ((pol[o][1:] == pol[o][:-1]) & (self.p_row[o][1:] == self.p_row[o][:-1])
+                & (self.p_label[o][1:] == self.p_label[o][:-1]))
+        d = np.diff(self.p_col[o])[same]
+        d = d[d > 1.0]
+        if len(d) < 10:
+            return float("nan")
+        med = np.median(d)
+        d = d[d < 1.5 * med]  # gaps of missing lines would bias it up
+        return float(np.median(d)) if len(d) else float(med)
+
+    def neighbours(self, spacing: float, cfg: IdentifyConfig) -> None:
+        """Row neighbours: for each line the line most often next to it on the left and the
+        right in the same row (same silhouette region, gap below ``count_max_gap``·spacing)."""
+        L = self.n_lines
+        nbl = np.full(L, -1, np.int64)
+        nbr = np.full(L, -1, np.int64)
+        self.nb = dict(left=nbl, right=nbr, pairs=None)
+        if L < 2:
+            return
+        o = np.lexsort((self.p_col, self.p_row))
+        ln, rw, cl, lb, vx = self.p_line[o], self.p_row[o], self.p_col[o], self.p_label[o], self.p_vx[o]
+        adj = (rw[1:] == rw[:-1]) & (lb[1:] == lb[:-1]) & (ln[1:] != ln[:-1])
+        gap = cl[1:] - cl[:-1]
+        adj &= gap <= cfg.count_max_gap * spacing
+        k = np.flatnonzero(adj)
+        if len(k) == 0:
+            return
+        left, right, g = ln[k], ln[k + 1], gap[k]
+        key = left * L + right
+        uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+        pl, pr = uk // L, uk % L
+        gsum = np.bincount(inv, g)
+        g2 = np.bincount(inv, g * g)
+        vxl = np.bincount(inv, vx[k]) / cnt
+        vxr = np.bincount(inv, vx[k + 1]) / cnt
+        gmean = gsum / cnt
+        gsd = np.sqrt(np.maximum(g2 / cnt - gmean ** 2, 0.0))
+        # Neighbours must run side by side along most of both lines: a line that the detector
+        # ran on across a depth edge (a head joined to the torso below it) is no neighbour of
+        # the lines beside only one of its parts.
+        shared_ok = cnt >= np.maximum(cfg.link_min_overlap,
+                                      cfg.count_min_shared * np.maximum(self.l_n[pl], self.l_n[pr]))
+        pairs = dict(left=pl, right=pr, count=cnt, gap=gmean, gap_sd=gsd, vx_left=vxl,
+                     vx_right=vxr, ok=shared_ok)
+        # Best partner on each side: most shared rows.
+        idx = np.flatnonzero(shared_ok)
+        for side, me, other in (("right", pl, pr), ("left", pr, pl)):
+            arr = nbr if side == "right" else nbl
+            pidx = np.full(L, -1, np.int64)
+            o2 = idx[np.lexsort((-cnt[idx], me[idx]))]
+            first = np.ones(len(o2), bool)
+            first[1:] = me[o2][1:] != me[o2][:-1]
+            arr[me[o2][first]] = other[o2][first]
+            pidx[me[o2][first]] = o2[first]
+            self.nb[side + "_pair"] = pidx
+        self.nb["pairs"] = pairs
+
+    # -- results ----------------------------------------------------------------------------
+    def segment_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        S = self.vlines.n_segments
+        if S == 0:
+            return np.zeros(0), np.zeros(0, np.int8)
+        return self.alpha[self.line_of_seg].copy(), self.method[self.line_of_seg].astype(np.int8)
+
+
+def _link(prev: _Frame, cur: _Frame, max_shift_px: float, mean_shift: float = 0.5) -> dict | None:
+    """Pixel-to-pixel matches of the same polarity in the same row between two frames,
+    aggregated per (previous line, current line) pair."""
+    if prev.n_lines == 0 or cur.n_lines == 0 or not max_shift_px > 0:
+        return None
+    W = max(prev.p_col.max(initial=0), cur.p_col.max(initial=0)) + 4 * max_shift_px + 10
+    pa = prev.l_pol[prev.p_line].astype(np.int64)
+    pb = cur.l_pol[cur.p_line].astype(np.int64)
+    ka = ((pa + 1) * 100000 + prev.p_row) * W + prev.p_col
+    kb = ((pb + 1) * 100000 + cur.p_row) * W + cur.p_col
+    o = np.argsort(ka)
+    ks = ka[o]
+    pos = np.searchsorted(ks, kb)
+    best_d = np.full(len(kb), np.inf)
+    best_j = np.full(len(kb), -1, np.int64)
+    for off in (-1, 0):
+        j = np.clip(pos + off, 0, len(ks) - 1)
+        d = np.abs(ks[j] - kb)
+        better = d < best_d
+        best_d[better] = d[better]
+        best_j[better] = o[j[better]]
+    ok = best_d <= max_shift_px
+    if not ok.any():
+        return None
+    a_line = prev.p_line[best_j[ok]]
+    b_line = cur.p_line[ok]
+    d = best_d[ok]
+    La = prev.n_lines
+    key = b_line * La + a_line
+    uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    dsum = np.bincount(inv, d)
+    b, a = uk // La, uk % La
+    shift = (dsum / cnt) / max_shift_px                  # mean shift, fraction of the largest
+    prox = np.where(shift <= mean_shift, 1.0 - shift * shift, 0.0)
+    rank = cnt * prox
+    return dict(a=a, b=b, count=cnt, fwd=cnt / cur.l_n[b] * prox, bwd=cnt / prev.l_n[a] * prox,
+                fwd_ok=_no_split(a, b, rank, cur.l_rmin, cur.l_rmax),
+                bwd_ok=_no_split(b, a, rank, prev.l_rmin, prev.l_rmax))
+
+
+def _no_split(parent: np.ndarray, child: np.ndarray, score: np.ndarray, rmin: np.ndarray,
+              rmax: np.ndarray, max_overlap: int = 1) -> np.ndarray:
+    """Links that do not split a parent into children side by side.
+
+    One plane meets a continuous surface in one line per row: a parent whose children overlap in
+    rows has met a surface that moved in front of another (an arm swinging across the torso),
+    and the child that lines up with it by chance lies on a plane a whole period away. Of the
+    children of one parent that overlap each other in more than ``max_overlap`` rows, only the
+    best-scoring keeps the link; children above and below each other (a line cut in pieces) all
+    keep it. ``score`` ranks the children (shared rows × proximity: a long child outranks a
+    fragment).
+    """
+    ok = np.ones(len(parent), bool)
+    if len(parent) < 2:
+        return ok
+    o = np.lexsort((-score, parent))
+    ps = parent[o]
+    brk = np.flatnonzero(np.diff(ps)) + 1
+    for grp in np.split(o, brk):
+        if len(grp) < 2:
+            continue
+        kept: list[int] = []
+        for j in grp:
+            c = child[j]
+            if any(min(rmax[c], rmax[child[k]]) - max(rmin[c], rmin[child[k]]) + 1 > max_overlap
+                   for k in kept):
+                ok[j] = False
+            else:
+                kept.append(j)
+    return ok
+
+
+# ----------------------------------------------------------------------------------------------
+# The identifier
+# ----------------------------------------------------------------------------------------------
+
+class Identifier:
+    """Streaming identification of V-lines over a bounded window of frames.
+
+    Parameters
+    ----------
+    rig : Rig
+    config : IdentifyConfig
+
+    Examples
+    --------
+    >>> ident = Identifier(rig)                                    # doctest: +SKIP
+    >>> for i, (hl, vl, sil) in enumerate(features):               # doctest: +SKIP
+    ...     for fl in ident.push(i, hl, vl, sil):
+    ...         depth = line_depth_m(fl.vlines, fl.alpha, rig)
+    >>> rest = ident.flush()                                       # doctest: +SKIP
+    """
+
+    def __init__(self, rig: Rig, config: IdentifyConfig = IdentifyConfig()):
+        if not isinstance(config, IdentifyConfig):
+            raise InputError(f"Identifier: config must be an IdentifyConfig, got {type(config).__name__}")
+        self.rig, self.cfg = rig, config
+        if config.causal:
+            self.lag = 0
+        elif config.lag_frames is not None:
+            self.lag = int(config.lag_frames)
+        elif rig.laser.sweep_hz:
+            self.lag = int(math.ceil(rig.timing.ir_fps_hz / rig.laser.sweep_hz))
+        else:
+            self.lag = 15
+        self.window: deque[_Frame] = deque()
+        self._last: _Frame | None = None
+        self._anchor_alpha: np.ndarray | None = None   # final α of the last emitted frame
+        self._anchor_hops: np.ndarray | None = None
+        self._anchor_contour: np.ndarray | None = None
+        self._anchor_index: int | None = None
+        self.sweep = SweepTracker(rig, max_samples=config.sweep_max_samples,
+                                  refit_every=config.sweep_refit_every,
+                                  max_rms_px=config.sweep_max_rms_px) if config.sweep_prediction else None
+        self.catalogue = PlaneCatalogue(join=config.cat_join, snap=config.cat_snap,
+                                        min_support=config.cat_min_support, buffer=config.cat_buffer,
+                                        max_planes=config.cat_max_planes, lattice=config.cat_lattice,
+                                        lattice_tol=config.cat_lattice_tol,
+                                        extend=config.cat_extend) if config.catalogue else None
+        self._spacings: deque[float] = deque(maxlen=31)
+        self._learnt = 0                       # bumps whenever the step estimates may change
+        self._steps_cache: tuple | None = None
+        self._pair_steps: dict[int, deque] = {1: deque(maxlen=400), -1: deque(maxlen=400)}
+
+    # -- running estimates --------------------------------------------------------------------
+    @property
+    def spacing_px(self) -> float:
+        """Median same-polarity line spacing over the recent frames, pixels (NaN if unknown)."""
+        v = [s for s in self._spacings if np.isfinite(s)]
+        return float(np.median(v)) if v else float("nan")
+
+    def step_guess(self) -> float:
+        """A rough α step for tolerances: the learnt one, or half the image spacing over fx
+        (exact on surfaces facing the camera)."""
+        st = self.steps()
+        if st is not None:
+            return min(st.values())
+        for p in (1, -1):
+            if self._pair_steps[p]:
+                return float(np.median(self._pair_steps[p]))
+        sp = self.spacing_px
+        return 0.5 * sp / self.rig.ir_camera.fx_px if np.isfinite(sp) else float("nan")
+
+    def steps(self) -> dict[int, float] | None:
+        """α step from an edge of each polarity to the next edge on its right; None until
+        enough neighbouring identified pairs (or the catalogue) say."""
+        if self._steps_cache is not None and self._steps_cache[0] == self._learnt:
+            return self._steps_cache[1]
+        st = self._steps()
+        self._steps_cache = (self._learnt, st)
+        return st
+
+    def _steps(self) -> dict[int, float] | None:
+        if self.catalogue is not None:
+            s = self.catalogue.steps()
+            if s is not None:
+                return s
+        if all(len(self._pair_steps[p]) >= self.cfg.steps_min_samples for p in (1, -1)):
+            return {p: float(np.median(self._pair_steps[p])) for p in (1, -1)}
+        return None
+
+    def _learn_steps(self, left_alpha, right_alpha, left_pol) -> None:
+        self._learnt += 1
+        d = np.asarray(left_alpha) - np.asarray(right_alpha)
+        g = self.step_guess()
+        lim = 2.5 * g if np.isfinite(g) else np.inf
+        lo = 0.3 * g if np.isfinite(g) else 0.0
+        for p in (1, -1):
+            v = d[(np.asarray(left_pol) == p) & (d > lo) & (d < lim)]
+            self._pair_steps[p].extend(v.tolist())
+
+    # -- input checks -------------------------------------------------------------------------
+    def _check(self, index, hline, vlines, silhouette) -> np.ndarray:
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+            raise InputError(f"Identifier.push: frame index must be an integer, got {index!r}")
+        if self._last is not None and index <= self._last.index:
+            raise InputError(f"Identifier.push: frame {index} after frame {self._last.index} "
+                             f"(frames must come in increasing order)")
+        if not isinstance(hline, HLine):
+            raise InputError(f"frame {index}: hline must be an HLine, got {type(hline).__name__}")
+        if np.shape(hline.row_px) != (self.rig.ir_camera.width_px,):
+            raise InputError(f"frame {index}: HLine.row_px has shape {np.shape(hline.row_px)}, "
+                             f"expected ({self.rig.ir_camera.width_px},)")
+        if not isinstance(vlines, VLines):
+            raise InputError(f"frame {index}: vlines must be a VLines, got {type(vlines).__name__}")
+        _check_vlines(vlines, self.rig, f"frame {index}: vlines")
+        sil = np.asarray(silhouette)
+        if sil.shape != self.rig.ir_camera.shape:
+            raise InputError(f"frame {index}: silhouette has shape {sil.shape}, expected "
+                             f"{self.rig.ir_camera.shape}")
+        return sil.astype(bool)
+
+    # -- the stream ---------------------------------------------------------------------------
+    def push(self, index: int, hline: HLine, vlines: VLines, silhouette: np.ndarray
+             ) -> list[FrameLines]:
+        """Add one IR frame's features; return the frames that are now final (oldest first).
+
+        Parameters
+        ----------
+        index : int
+            IR frame index (increasing; a gap breaks the tracking between the two frames).
+        hline : HLine
+        vlines : VLines
+        silhouette : ndarray (H, W) bool
+            The IR silhouette the lines were clipped to.
+
+        Returns
+        -------
+        list of FrameLines
+            Empty until the window is full (offline); one frame per push afterwards, and always
+            exactly this frame in causal mode.
+        """
+        cfg = self.cfg
+        sil = self._check(index, hline, vlines, silhouette)
+        f = _Frame(int(index), hline, vlines, sil, self.rig, cfg)
+        self._spacings.append(f.spacing_px)
+        spacing = self.spacing_px
+        if not np.isfinite(spacing):
+            spacing = 2.0 * max(cfg.bridge_gap_px, 8)  # no lines seen yet: any scale will do
+        f.neighbours(spacing, cfg)
+        prev = self._last
+        if prev is not None and prev.index == f.index - 1:
+            f.link = _link(prev, f, cfg.link_max_shift * spacing, cfg.link_mean_shift)
+        f.link_parent = prev.index if prev is not None else None
+
+        # H-plane: measure on the strip, check against the sweep, predict if hidden.
+        beta, _ = strip_beta(hline, self.rig, sil, agree_px=cfg.strip_agree_px,
+                             min_columns=cfg.strip_min_columns, min_fraction=cfg.strip_min_fraction)
+        if np.isfinite(beta) and self.sweep is not None and self.sweep.model is not None:
+            pred = self.sweep.predict(f.index)
+            if np.isfinite(pred) and abs(beta - pred) * self.rig.ir_camera.fy_px > cfg.sweep_check_px:
+                f.rejected["beta"] += 1
+                beta = float("nan")
+        if np.isfinite(beta):
+            f.beta = beta
+            if self.sweep is not None:
+                self.sweep.add(f.index, beta)
+            if cfg.intra:
+                self._intra(f, learn=True)
+        self.window.append(f)
+        self._last = f
+        if self.sweep is not None:
+            for g in self.window:
+                if not np.isfinite(g.beta) and np.isfinite(g.hline.row_px).any():
+                    b = self.sweep.predict(g.index)
+                    if np.isfinite(b):
+                        g.beta, g.beta_predicted = b, True
+                        if cfg.intra:
+                            self._intra(g, learn=False)
+        self._solve()
+        out = []
+        while len(self.window) > self.lag:
+            out.append(self._finalize(self.window.popleft()))
+        return out
+
+    def flush(self) -> list[FrameLines]:
+        """Finish the stream: solve what is left and return the remaining frames."""
+        if self.window:
+            self._solve()
+        out = []
+        while self.window:
+            out.append(self._finalize(self.window.popleft()))
+        return out
+
+    # -- intra-frame ----------------------------------------------------------------------------
+    def _intra(self, f: _Frame, *, learn: bool) -> None:
+        alpha, ucol, n_rej, contour = _crossings(f, self.rig, self.cfg)
+        f.alpha_intra = alpha
+        f.contour_intra = contour
+        f.rejected["crossings"] = n_rej
+        if not learn:
+            return
+        good = np.flatnonzero(np.isfinite(alpha))
+        if len(good) >= 2:
+            # Steps from crossings next to each other along the H-line.
+            o = good[np.argsort(ucol[good])]
+            sp = self.spacing_px
+            gap_ok = np.diff(ucol[o]) <= 0.75 * sp if np.isfinite(sp) else np.ones(len(o) - 1, bool)
+            adj = gap_ok & (f.l_label[o][1:] == f.l_label[o][:-1]) & (f.l_pol[o][1:] != f.l_pol[o][:-1])
+            self._learn_steps(alpha[o][:-1][adj], alpha[o][1:][adj], f.l_pol[o][:-1][adj])
+        if self.catalogue is not None and len(good):
+            self.catalogue.add(alpha[good], f.l_pol[good], self.step_guess())
+            self._learnt += 1
+
+    # -- solving the window -----------------------------------------------------------------
+    def _catalogue_check(self, alpha: np.ndarray, pol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        st = self.steps() if self.catalogue is not None else None
+        if st is None:
+            return alpha, np.zeros(len(alpha), np.int8)
+        return self.catalogue.snap(alpha, pol, min(st.values()), st[1] + st[-1])
+
+    def _solve(self) -> None:
+        cfg = self.cfg
+        W = list(self.window)
+        for f in W:
+            a, status = self._catalogue_check(f.alpha_intra.copy(), f.l_pol)
+            f.rejected["catalogue"] = int((status < 0).sum())
+            f.alpha = a
+            f.method = np.where(np.isfinite(a), METHOD_INTRA, METHOD_NONE).astype(np.int8)
+            f.hops = np.where(np.isfinite(a), 0, _NO_HOPS).astype(np.int32)
+            f.count_depth = np.zeros(f.n_lines, np.int32)
+            f.blocked = f.contour_intra.copy() if cfg.contours else np.zeros(f.n_lines, bool)
+        if cfg.contours and cfg.inter:
+            self._track_contours(W)
+        if cfg.inter:
+            self._forward(W, METHOD_INTER_FORWARD)
+            if not cfg.causal:
+                self._backward(W, METHOD_INTER_BACKWARD)
+        if cfg.counting:
+            for f in W:
+                self._count(f)
+        if cfg.inter_again:
+            self._forward(W, METHOD_INTER_AGAIN)
+            if not cfg.causal:
+                self._backward(W, METHOD_INTER_AGAIN)
+        if cfg.unique_planes:
+            for f in W:
+                self._unique(f)
+
+    def _track_contours(self, W: list[_Frame]) -> None:
+        """Carry the occluding-contour mark along the links, forward then backward, like α: a
+        contour moves with the occluder, and its line must not take a stripe edge's α."""
+        cfg = self.cfg
+
+        def carry(link, parent_mark, child, forward):
+            if link is None or parent_mark is None:
+                return
+            p_idx, c_idx = (link["a"], link["b"]) if forward else (link["b"], link["a"])
+            score = link["fwd"] if forward else link["bwd"]
+            valid = link["fwd_ok"] if forward else link["bwd_ok"]
+            if len(p_idx) == 0 or p_idx.max() >= len(parent_mark):
+                return
+            sel = parent_mark[p_idx] & valid & (score >= cfg.link_min_score)
+            sel &= ~np.isfinite(child.alpha_intra[c_idx])
+            child.blocked[c_idx[sel]] = True
+
+        first = self._anchor_contour if (self._anchor_contour is not None and W
+                                         and W[0].link_parent == self._anchor_index) else None
+        if W:
+            carry(W[0].link, first, W[0], True)
+        for k in range(1, len(W)):
+            carry(W[k].link, W[k - 1].blocked, W[k], True)
+        if not cfg.causal:
+            for k in range(len(W) - 2, -1, -1):
+                carry(W[k + 1].link, W[k + 1].blocked, W[k], False)
+
+    def _unique(self, f: _Frame) -> None:
+        """One plane meets a continuous surface once per row: two lines of one α side by side in
+        the same rows (closer than the spacing) cannot both be right — one is an edge that is no
+        stripe edge (texture, outline) or a line tracked onto the wrong plane. The one with the
+        weaker evidence (not a crossing; more frames from one; shorter) loses its α."""
+        idf = np.flatnonzero(np.isfinite(f.alpha))
+        if len(idf) < 2:
+            return
+        g = self.step_guess()
+        if not np.isfinite(g):
+            return
+        sp = self.spacing_px
+        near_px = 0.75 * sp if np.isfinite(sp) else np.inf
+        o = idf[np.argsort(f.alpha[idf])]
+        a = f.alpha[o]
+        drop = np.zeros(f.n_lines, bool)
+        # Pairs of lines whose α agree (sorted by α, so candidates are close in the order).
+        for k in range(1, 4):
+            if len(o) <= k:
+                break
+            i, j = o[:-k], o[k:]
+            same = (np.abs(a[k:] - a[:-k]) <= 0.3 * g) & (f.l_pol[i] == f.l_pol[j])
+            same &= f.l_label[i] == f.l_label[j]
+            same &= (np.minimum(f.l_rmax[i], f.l_rmax[j]) - np.maximum(f.l_rmin[i], f.l_rmin[j])) >= 2
+            same &= np.abs(f.l_col[i] - f.l_col[j]) < near_px
+            for x, y in zip(i[same], j[same]):
+                kx = (f.method[x] == METHOD_INTRA, -f.hops[x], f.l_n[x])
+                ky = (f.method[y] == METHOD_INTRA, -f.hops[y], f.l_n[y])
+                drop[y if kx >= ky else x] = True
+        if drop.any():
+            f.alpha[drop] = np.nan
+            f.method[drop] = METHOD_NONE
+            f.hops[drop] = _NO_HOPS
+            f.rejected["duplicates"] = int(drop.sum())
+
+    def _propagate(self, link: dict | None, parent: tuple[np.ndarray, np.ndarray] | None,
+                   child: _Frame, *, forward: bool, method: int) -> None:
+        """Children inherit α from their best parent (score above the credibility threshold,
+        no competitor with another α nearly as good, no split).
+
+        Backward, a child already identified through a longer chain of frames than the parent
+        offers (``hops``) is overridden when they disagree, and left unidentified when the two
+        chains are about as long: the nearer crossing is the better evidence, and two chains that
+        disagree mean that one of them jumped to a neighbouring plane somewhere.
+        """
+        if link is None or parent is None:
+            return
+        parent_alpha, parent_hops = parent
+        cfg = self.cfg
+        p_idx, c_idx = (link["a"], link["b"]) if forward else (link["b"], link["a"])
+        score = link["fwd"] if forward else link["bwd"]
+        valid = link["fwd_ok"] if forward else link["bwd_ok"]
+        if len(p_idx) == 0 or p_idx.max() >= len(parent_alpha):
+            return
+        pa = parent_alpha[p_idx]
+        ok = (np.isfinite(pa) & valid & (link["count"] >= cfg.link_min_overlap)
+              & ~child.blocked[c_idx] & (child.method[c_idx] != METHOD_INTRA))
+        if not ok.any():
+            return
+        c, s, a, h = c_idx[ok], score[ok], pa[ok], parent_hops[p_idx[ok]]
+        o = np.lexsort((-s, c))
+        c, s, a, h = c[o], s[o], a[o], h[o]
+        first = np.ones(len(c), bool)
+        first[1:] = c[1:] != c[:-1]
+        g = self.step_guess()
+        same_tol = 0.3 * g if np.isfinite(g) else 0.0
+        # Ambiguity: the best competitor with another α, per child.
+        grp = np.cumsum(first) - 1
+        best_a = a[first][grp]
+        other = np.abs(a - best_a) > same_tol
+        comp = np.zeros(first.sum())
+        np.maximum.at(comp, grp[other], s[other])
+        accept = (s[first] >= cfg.link_min_score) & (comp < cfg.link_ambiguity * s[first])
+        tgt, ta, th = c[first][accept], a[first][accept], h[first][accept] + 1
+        cur = child.alpha[tgt]
+        free = ~np.isfinite(cur)
+        child.alpha[tgt[free]] = ta[free]
+        child.method[tgt[free]] = method
+        child.hops[tgt[free]] = th[free]
+        if forward or free.all():
+            return
+        # Backward: arbitrate against what the forward chain gave.
+        t2, a2, h2 = tgt[~free], ta[~free], th[~free]
+        agree = np.abs(child.alpha[t2] - a2) <= same_tol
+        child.hops[t2[agree]] = np.minimum(child.hops[t2[agree]], h2[agree])
+        t2, a2, h2 = t2[~agree], a2[~agree], h2[~agree]
+        hc = child.hops[t2]
+        m = cfg.link_hop_margin
+        over = h2 + m <= hc
+        keep = hc + m <= h2
+        clash = ~over & ~keep
+        child.alpha[t2[over]] = a2[over]
+        child.method[t2[over]] = method
+        child.hops[t2[over]] = h2[over]
+        child.alpha[t2[clash]] = np.nan
+        child.method[t2[clash]] = METHOD_NONE
+        child.hops[t2[clash]] = _NO_HOPS
+        child.blocked[t2[clash]] = True
+        child.rejected["conflicts"] = child.rejected.get("conflicts", 0) + int(clash.sum())
+
+    def _parent_of_first(self, W: list[_Frame]):
+        f = W[0]
+        if self._anchor_alpha is not None and f.link_parent == self._anchor_index:
+            return self._anchor_alpha, self._anchor_hops
+        return None
+
+    def _forward(self, W: list[_Frame], method: int) -> None:
+        if not W:
+            return
+        self._propagate(W[0].link, self._parent_of_first(W), W[0], forward=True, method=method)
+        for k in range(1, len(W)):
+            self._propagate(W[k].link, (W[k - 1].alpha, W[k - 1].hops), W[k], forward=True,
+                            method=method)
+
+    def _backward(self, W: list[_Frame], method: int) -> None:
+        for k in range(len(W) - 2, -1, -1):
+            self._propagate(W[k + 1].link, (W[k + 1].alpha, W[k + 1].hops), W[k], forward=False,
+                            method=method)
+
+    # -- line counting ------------------------------------------------------------------------
+    def _count(self, f: _Frame) -> None:
+        cfg = self.cfg
+        nb = f.nb
+        if nb is None or nb.get("pairs") is None or f.n_lines < 2:
+            return
+        st = self.steps()
+        if st is None:
+            return
+        s_min = min(st.values())
+        spacing = self.spacing_px
+        pr = nb["pairs"]
+        L = f.n_lines
+        left, right = nb["left"], nb["right"]
+        lp, rp = nb["left_pair"], nb["right_pair"]
+        pol = f.l_pol.astype(np.int64)
+        s_of = np.where(pol > 0, st[1], st[-1])      # step from a line to the next on its right
+        sx = self.rig.sx_m
+        cat = self.catalogue
+        n_refused = 0
+        A_ok = left >= 0
+        B_ok = right >= 0
+        Ai = np.where(A_ok, left, 0)
+        Bi = np.where(B_ok, right, 0)
+        AAi = np.where(A_ok, left[Ai], -1)
+        BBi = np.where(B_ok, right[Bi], -1)
+        lpi = np.where(lp >= 0, lp, 0)
+        rpi = np.where(rp >= 0, rp, 0)
+        for _ in range(cfg.count_max_iter):
+            a = f.alpha
+            idf = np.isfinite(a)
+            un = ~idf
+            # What each identified neighbour implies: the next plane towards the line.
+            # Neighbours counted themselves extend a chain only so far from direct evidence.
+            fresh = idf & (f.count_depth < cfg.count_max_chain)
+            okA = un & A_ok & fresh[Ai] & (pol[Ai] != pol)
+            okB = un & B_ok & fresh[Bi] & (pol[Bi] != pol)
+            if not (okA.any() or okB.any()):
+                break
+            impA = a[Ai] - s_of[Ai]
+            impB = a[Bi] + s_of
+            if cat is not None:
+                ca = cat.next_plane(a[Ai], pol, +1, s_min)
+                cb = cat.next_plane(a[Bi], pol, -1, s_min)
+                use_a = np.isfinite(ca) & (np.abs(ca - impA) <= cfg.count_consistency * s_min)
+                use_b = np.isfinite(cb) & (np.abs(cb - impB) <= cfg.count_consistency * s_min)
+                impA = np.where(use_a, ca, impA)
+                impB = np.where(use_b, cb, impB)
+            tol = cfg.count_consistency * s_min
+            cand = np.full(L, np.nan)
+            # (a) both neighbours, consistent
+            both = okA & okB
+            cons = both & (np.abs(impA - impB) <= tol)
+            cand[cons] = 0.5 * (impA[cons] + impB[cons])
+            refused = both & ~cons
+            # (b) one neighbour and its other-side neighbour
+            for ok, N, NN, pidx, imp, sign in ((okA & ~both, Ai, AAi, lpi, impA, +1),
+                                               (okB & ~both, Bi, BBi, rpi, impB, -1)):
+                if not ok.any() or not cfg.count_extrapolate:
+                    continue
+                NNc = np.where(NN >= 0, NN, 0)
+                has_nn = ok & (NN >= 0) & np.isfinite(a[NNc]) & (pol[NNc] != pol[N])
+                if sign > 0:   # NN, N, L from left to right: α_NN − s(NN) should be α_N
+                    cons_nn = np.abs(a[NNc] - s_of[NNc] - a[N]) <= tol
+                    pp = lp[N]            # pair (NN, N)
+                else:          # L, N, NN: α_N − s(N) should be α_NN
+                    cons_nn = np.abs(a[N] - s_of[N] - a[NNc]) <= tol
+                    pp = rp[N]            # pair (N, NN)
+                good = has_nn & cons_nn & (pp >= 0)
+                ppi = np.where(pp >= 0, pp, 0)
+                my = pidx
+                # length, parallelism, spacing
+                ln_ratio = f.l_n / np.maximum(f.l_n[N], 1)
+                good &= (ln_ratio >= cfg.count_length_ratio) & (ln_ratio <= 1.0 / cfg.count_length_ratio)
+                if np.isfinite(spacing):
+                    good &= pr["gap_sd"][my] <= cfg.count_parallel * spacing
+                good &= np.abs(pr["gap"][my] / np.maximum(pr["gap"][ppi], 1e-6) - 1.0) <= cfg.count_spacing_tol
+                cand = np.where(good & ~np.isfinite(cand), imp, cand)
+                refused |= ok & ~good
+            # Depth continuity with the neighbour(s) used.
+            new = np.isfinite(cand)
+            for ok, N, pidx, mine_is_right in ((okA, Ai, lpi, True), (okB, Bi, rpi, False)):
+                chk = new & ok
+                if not chk.any():
+                    continue
+                vx_me = np.where(mine_is_right, pr["vx_right"][pidx], pr["vx_left"][pidx])
+                vx_n = np.where(mine_is_right, pr["vx_left"][pidx], pr["vx_right"][pidx])
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    z_me = sx / (vx_me + cand)
+                    z_n = sx / (vx_n + a[N])
+                    dz_step = z_n * z_n * s_min / abs(sx)
+                    bad = chk & ~(np.abs(z_me - z_n) <= cfg.count_continuity * dz_step)
+                bad &= z_n > 0
+                bad |= chk & ~(z_me > 0)
+                cand[bad] = np.nan
+                refused |= bad
+                new = np.isfinite(cand)
+            if cat is not None and new.any():
+                sel = np.flatnonzero(new)
+                snapped, status = self._catalogue_check(cand[sel], pol[sel])
+                cand[sel] = snapped
+                refused[sel[status < 0]] = True
+                new = np.isfinite(cand)
+            if not new.any():
+                n_refused = int(refused.sum())
+                break
+            hc = np.minimum(np.where(okA, f.hops[Ai], _NO_HOPS), np.where(okB, f.hops[Bi], _NO_HOPS)) + 1
+            dc = np.minimum(np.where(okA, f.count_depth[Ai], _NO_HOPS),
+                            np.where(okB, f.count_depth[Bi], _NO_HOPS)) + 1
+            f.count_depth = np.where(new, dc, f.count_depth).astype(np.int32)
+            f.alpha = np.where(new, cand, f.alpha)
+            f.method = np.where(new, METHOD_COUNTING, f.method).astype(np.int8)
+            f.hops = np.where(new, np.minimum(hc, _NO_HOPS), f.hops).astype(np.int32)
+            n_refused = int(refused.sum())
+        f.rejected["counting"] = n_refused
+
+    # -- output ---------------------------------------------------------------------------------
+    def _finalize(self, f: _Frame) -> FrameLines:
+        cfg = self.cfg
+        if self.catalogue is not None and f.n_lines:
+            a, status = self._catalogue_check(f.alpha, f.l_pol)
+            keep = np.isfinite(a) | ~np.isfinite(f.alpha)
+            f.rejected["catalogue"] += int((~keep).sum())
+            f.alpha = a
+            f.method = np.where(np.isfinite(a), f.method, METHOD_NONE).astype(np.int8)
+        self._anchor_alpha = f.alpha.copy()
+        self._anchor_hops = f.hops.copy()
+        self._anchor_contour = f.blocked & ~np.isfinite(f.alpha) if self.cfg.contours else None
+        self._anchor_index = f.index
+        # Steps from neighbouring pairs identified without counting (counting uses the steps).
+        if f.nb is not None and f.nb.get("pairs") is not None:
+            pr = f.nb["pairs"]
+            direct = np.isfinite(f.alpha) & (f.method != METHOD_COUNTING)
+            sel = pr["ok"] & direct[pr["left"]] & direct[pr["right"]] & (f.l_pol[pr["left"]] != f.l_pol[pr["right"]])
+            self._learn_steps(f.alpha[pr["left"][sel]], f.alpha[pr["right"][sel]], f.l_pol[pr["left"][sel]])
+        alpha_s, method_s = f.segment_arrays()
+        # Confidence per pixel (in the VLines' own pixel order).
+        N = len(f.vlines.row)
+        conf = np.zeros(N, np.float32)
+        if N:
+            outline = np.empty(N)
+            outline[f.order] = f.p_outline
+            fac = np.clip(outline / max(cfg.outline_px, 1e-6), cfg.outline_min_confidence, 1.0)
+            mc = np.asarray(cfg.method_confidence, np.float64)[method_s]
+            seg = f.vlines.segment_of_pixel
+            conf = (fac * mc[seg] * np.isfinite(alpha_s[seg])).astype(np.float32)
+        fl = FrameLines(index=f.index, hline=f.hline, beta=float(f.beta),
+                        beta_predicted=bool(f.beta_predicted), vlines=f.vlines, alpha=alpha_s,
+                        method=method_s, confidence=conf, rejected=dict(f.rejected))
+        # Keep only what the next frame's link needs.
+        f.alpha_intra = None
+        return fl
+
+
+# ----------------------------------------------------------------------------------------------
+# Intra-frame crossings
+# ----------------------------------------------------------------------------------------------
+
+def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np.ndarray, int]:
+    """α of every line from its crossing with the H-line (Eq. 4), NaN where none is accepted.
+
+    Returns α (L,), the crossing's column (L,), the number of crossings refused by the checks,
+    and which lines look like occluding contours (L,) bool: the H-line jumps right at them.
+    """
+    L = f.n_lines
+    alpha = np.full(L, np.nan)
+    ucol = np.full(L, np.nan)
+    h = np.asarray(f.hline.row_px, np.float64)
+    W = len(h)
+    if L == 0 or not np.isfinite(f.beta) or not np.isfinite(h).any():
+        return alpha, ucol, 0, np.zeros(L, bool)
+    # H-line row at each line pixel's column (linear between columns).
+    c = f.p_col
+    c0 = np.clip(np.floor(c).astype(np.int64), 0, W - 1)
+    c1 = np.clip(c0 + 1, 0, W - 1)
+    t = c - c0
+    hr = h[c0] * (1 - t) + h[c1] * t
+    d = f.p_row - hr
+    # Consecutive pixels of one line on both sides of the H-line.
+    same = (f.p_line[1:] == f.p_line[:-1]) & (f.p_row[1:] - f.p_row[:-1] <= cfg.bridge_gap_px + 1)
+    sc = same & np.isfinite(d[1:]) & np.isfinite(d[:-1]) & (
+        ((d[:-1] <= 0) & (d[1:] > 0)) | ((d[:-1] >= 0) & (d[1:] < 0)))
+    k = np.flatnonzero(sc)
+    if len(k) == 0:
+        return alpha, ucol, 0, np.zeros(L, bool)
+    line = f.p_line[k]
+    den = d[k] - d[k + 1]
+    tt = np.where(den != 0, d[k] / np.where(den != 0, den, 1), 0.0)
+    vx_row = f.p_row[k] + tt * (f.p_row[k + 1] - f.p_row[k])
+    ux = f.p_col[k] + tt * (f.p_col[k + 1] - f.p_col[k])
+    K = len(k)
+    ok = np.ones(K, bool)
+    # The V-line runs on above and below the crossing.
+    m = cfg.cross_vline_margin_px
+    ok &= (f.l_rmin[line] <= vx_row - m) & (f.l_rmax[line] >= vx_row + m)
+    # The H-line runs on across the V-line: found, no jumps.
+    kh = int(cfg.cross_hline_margin_px)
+    uc = np.round(ux).astype(np.int64)
+    offs = np.arange(-kh, kh + 1)
+    cc = uc[:, None] + offs[None, :]
+    inside = (cc >= 0) & (cc < W)
+    hv = np.where(inside, h[np.clip(cc, 0, W - 1)], np.nan)
+    ok &= np.all(np.isfinite(hv), axis=1)
+    contour = np.zeros(L, bool)
+    if kh > 0:
+        with np.errstate(invalid="ignore"):
+            steps = np.abs(np.diff(hv, axis=1))                       # (K, 2kh)
+        smooth = np.all(steps <= cfg.cross_hline_max_step_px, axis=1)
+        # An occluding contour: the H-line jumps right where the V-line is (the two surfaces
+        # meet there), and is found on both sides.
+        jump_at = np.argmax(np.nan_to_num(steps, nan=-1.0), axis=1)  # between cc[j], cc[j+1]
+        big = np.nanmax(np.where(np.isfinite(steps), steps, -1.0), axis=1) > cfg.cross_hline_max_step_px
+        at_line = np.abs(cc[np.arange(K), jump_at] + 0.5 - ux) <= 1.0
+        both_sides = np.isfinite(hv[:, 0]) & np.isfinite(hv[:, -1])
+        runs = (f.l_rmin[line] <= vx_row - m) & (f.l_rmax[line] >= vx_row + m)
+        contour[line[big & at_line & both_sides & runs]] = True
+        ok &= smooth
+    # Place the crossing by line fits: the H-line over a few columns, the V-line over a few rows.
+    kf = int(cfg.cross_fit_cols)
+    mf = int(cfg.cross_fit_rows)
+    u, v = ux.copy(), vx_row.copy()
+    H = rig.ir_camera.height_px
+    key = f.p_line * (H + 1) + f.p_row
+    for _ in range(2):
+        # H-line: rows at columns round(u) + j, fitted as a line in (column − u).
+        ucen = np.round(u).astype(np.int64)
+        cj = ucen[:, None] + np.arange(-kf, kf + 1)[None, :]
+        hj = np.where((cj >= 0) & (cj < W), h[np.clip(cj, 0, W - 1)], np.nan)
+        x = cj - u[:, None]
+        v = _line_fit_at_zero(x, hj, fallback=v)
+        # V-line: columns at rows round(v) + j of the same line.
+        vcen = np.round(v).astype(np.int64)
+        rj = vcen[:, None] + np.arange(-mf, mf + 1)[None, :]
+        kk = (line[:, None] * (H + 1) + rj)
+        pos = np.clip(np.searchsorted(key, kk), 0, len(key) - 1)
+        hit = key[pos] == kk
+        colj = np.where(hit, f.p_col[pos], np.nan)
+        u = _line_fit_at_zero(rj - v[:, None], colj, fallback=u)
+    ray = rays_at(rig, u, v)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = rig.my_m / (ray[:, 1] - f.beta)
+        a = rig.sx_m / z - ray[:, 0]
+    ok &= np.isfinite(a) & (z > 0)
+    n_rej = int((~ok).sum())
+    if ok.any():
+        # Several accepted crossings of one line: keep their median.
+        li, av, uv = line[ok], a[ok], u[ok]
+        o = np.argsort(li)
+        li, av, uv = li[o], av[o], uv[o]
+        brk = np.flatnonzero(np.diff(li)) + 1
+        for grp_l, grp_a, grp_u in zip(np.split(li, brk), np.split(av, brk), np.split(uv, brk)):
+            alpha[grp_l[0]] = float(np.median(grp_a))
+            ucol[grp_l[0]] = float(np.median(grp_u))
+    contour &= ~np.isfinite(alpha)
+    return alpha, ucol, n_rej, contour
+
+
+def _line_fit_at_zero(x: np.ndarray, y: np.ndarray, *, fallback: np.ndarray) -> np.ndarray:
+    """Least-squares line through (x, y) per row of the arrays, evaluated at x = 0 (NaN y ignored);
+    ``fallback`` where fewer than two points."""
+    w = np.isfinite(y)
+    n = w.sum(1)
+    xs = np.where(w, x, 0.0)
+    ys = np.where(w, y, 0.0)
+    sx, sy = xs.sum(1), ys.sum(1)
+    sxx, sxy = (xs * xs).sum(1), (xs * ys).sum(1)
+    den = n * sxx - sx * sx
+    with np.errstate(divide="ignore", invalid="ignore"):
+        b = (n * sxy - sx * sy) / den
+        a0 = (sy - b * sx) / n
+    good = (n >= 2) & (np.abs(den) > 1e-9)
+    return np.where(good, a0, fallback)
+
+
+# ----------------------------------------------------------------------------------------------
+# Convenience: a whole sequence at once
+# ----------------------------------------------------------------------------------------------
+
+def identify_sequence(rig: Rig, frames, config: IdentifyConfig = IdentifyConfig()) -> list[FrameLines]:
+    """Identify an iterable of ``(index, hline, vlines, silhouette)``; all frames, in order.
+
+    Memory holds the results (not the window): use :class:`Identifier` directly to stream.
+    """
+    ident = Identifier(rig, config)
+    out: list[FrameLines] = []
+    for index, hl, vl, sil in frames:
+        out.extend(ident.push(index, hl, vl, sil))
+    out.extend(ident.flush())
+    return out
