@@ -29,7 +29,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--vis-offset", type=int, default=None, help="timing.vis_offset")
     p.add_argument("--vis-translation", default=None, help="IR→VIS translation tx,ty,tz in metres")
     p.add_argument("--waveform", default="triangle", choices=["triangle", "sawtooth"], help="laser sweep waveform")
-    p.add_argument("--sweep-hz", type=float, default=2.0, help="laser sweep cycles per second")
+    p.add_argument("--sweep-hz", type=float, default=2.13, help="laser sweep cycles per second (default 2.13: about 2 Hz, free-running)")
     p.add_argument("--noise", type=float, default=1.0, help="scale of shot and read noise (0 = none)")
     p.add_argument("--stripe-period", type=float, default=16.0, help="stripe period in IR pixels")
     p.add_argument("--laser-height", type=float, default=7.5, help="laser band height in IR pixels")
@@ -88,6 +88,8 @@ def run(args) -> int:
         raise InputError(f"--scene: unknown scene {args.scene!r}; known: {', '.join(SCENES)}")
     if args.width < 32 or args.height < 24:
         raise InputError(f"--width/--height: {args.width}x{args.height} is too small (at least 32x24)")
+    if not args.sweep_hz > 0:
+        raise InputError("--sweep-hz: must be positive")
     if args.noise < 0:
         raise InputError("--noise: must not be negative")
     rig = rig_from_args(args)

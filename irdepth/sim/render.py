@@ -51,8 +51,10 @@ class SimParams:
     """Height of the laser band in the image (exposure × sweep speed), pixels."""
     laser_thickness_px: float = 0.8
     """Standard deviation of the laser line's own cross-section, pixels."""
-    sweep_hz: float = 2.0
-    """Full cycles of the sweep per second."""
+    sweep_hz: float = 2.13
+    """Full cycles of the sweep per second. "About 2 Hz", as a free-running polygon mirror turns:
+    not a divisor of the frame rate, so the laser lands on different rows from cycle to cycle
+    (at exactly 2 Hz and 30 fps it would cross the same 15 rows forever)."""
     waveform: str = "triangle"
     """``triangle`` or ``sawtooth``."""
     sweep_phase: float = 0.13

@@ -65,6 +65,8 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
         Figures of the run: frames written, seconds, IR frames per second.
     """
     rig = rig or default_rig()
+    # The rig written is the one rendered: its nominal sweep rate is the simulated one.
+    rig = rig.replace(laser=dataclasses.replace(rig.laser, sweep_hz=params.sweep_hz))
     fps = rig.timing.ir_fps_hz
     n_ir = int(n_frames if n_frames is not None else round(seconds * fps))
     if n_ir < 1:
