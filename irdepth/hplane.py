@@ -302,7 +302,8 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
               nominal_period_frames: float | None = None, min_period_frames: float = 2.5,
               max_period_frames: float | None = None, min_cycles: float = 1.5,
               min_samples: int = 10, max_rms_px: float = 1.0, n_candidates: int = 3,
-              angular: bool | None = None, init: SweepModel | None = None) -> SweepModel | None:
+              angular: bool | None = None, init: SweepModel | None = None,
+              max_phase_gap: float = 0.35) -> SweepModel | None:
     """Fit a steady sweep to measured β.
 
     Parameters
@@ -332,6 +333,9 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
         arctan β is tried only if β itself fits worse than a third of ``max_rms_px``.
     init : SweepModel, optional
         A previous fit: refined first, and kept if it still fits (the full search is skipped).
+    max_phase_gap : float
+        The samples must cover the cycle: no gap between the phases of consecutive samples may
+        exceed this fraction of a cycle (half a cycle unseen leaves the waveform open).
 
     Returns
     -------
@@ -340,11 +344,14 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
 
     Notes
     -----
-    The period comes from a Lomb–Scargle periodogram (which allows the gaps where the line is
-    out of view or the strip hidden); each of its strongest peaks, and the nominal period, is
+    The period comes from a periodogram of the gappy series (an FFT of the frames with the
+    gaps zero-filled, or Lomb–Scargle for other times), which allows the frames where the line
+    is out of view or the strip hidden; each of its strongest peaks, and the nominal period, is
     refined by a grid over phase and rise (the amplitude is linear given those) and then a
     robust nonlinear least-squares fit of all five parameters (soft-L1 loss, so that a frame
-    taken during a sawtooth's fly-back does not pull the fit).
+    taken during a sawtooth's fly-back does not pull the fit). A rise that the samples leave
+    open (turning points out of view) is set to the physical 0.5 (triangle) or 0/1 (instant
+    fly-back) when that fits nearly as well.
     """
     from scipy.optimize import least_squares
 
@@ -405,6 +412,11 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
         y = np.arctan(b) if ang else b
         return y, (fy_px * (1.0 + b * b) if ang else np.full(len(b), fy_px))  # rows per unit y
 
+    def covered(x) -> bool:
+        ph = np.sort(np.mod(t * x[0] + x[1], 1.0))
+        gaps = np.diff(np.concatenate([ph, ph[:1] + 1.0]))
+        return bool(gaps.max() <= max_phase_gap)
+
     def model(x, cost, ang):
         lo_, hi_, rise, ph = float(x[3]), float(x[4]), float(x[2]), float(x[1])
         if hi_ < lo_:  # the same cycle read upside down: 1 − g(c) is g(c − r), rise 1 − r
@@ -418,7 +430,7 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
         y, scale = space(init.angular)
         x0 = np.array([1.0 / init.period_frames, init.phase, init.rise, init.lo, init.hi])
         x, cost = refine(y, scale, x0, any(abs(init.rise - r) < 1e-9 for r in physical))
-        if cost <= max_rms_px and 1.0 / x[0] <= p_max * 1.05:
+        if cost <= max_rms_px and 1.0 / x[0] <= p_max * 1.05 and covered(x):
             return model(x, cost, init.angular)
 
     # Period candidates: the strongest peaks of the periodogram of the gappy series.
@@ -446,7 +458,7 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
                 if cr <= max(1.1 * cost, cost + 0.05):
                     x, cost = xr, cr
                     break
-            if cost < best_cost and 1.0 / x[0] <= p_max * 1.05:
+            if cost < best_cost and 1.0 / x[0] <= p_max * 1.05 and covered(x):
                 best_cost = cost
                 best = model(x, cost, ang)
     if best is None or not best_cost <= max_rms_px:

@@ -162,9 +162,6 @@ class IdentifyConfig:
     """…and they share at least this fraction of the longer line's rows."""
     count_consistency: float = 0.3
     """Two α implied for one line agree within this fraction of a step."""
-    count_max_chain: int = 1000
-    """Counting extends from a counted line only while the chain of counted lines back to a
-    line identified otherwise is shorter than this."""
     count_extrapolate: bool = True
     """Rule (b): extrapolate from one identified neighbour and its other-side neighbour (rule
     (a), both neighbours, is always used)."""
@@ -1107,7 +1104,7 @@ class Identifier:
             for g in self.window:
                 if not np.isfinite(g.beta) and np.isfinite(g.hline.row_px).any():
                     b = self.sweep.predict(g.index)
-                    if np.isfinite(b):
+                    if np.isfinite(b) and _plausible_beta(g.hline, b, self.rig):
                         g.beta, g.beta_predicted = b, True
                         if cfg.intra:
                             self._intra(g, learn=False)
@@ -1162,7 +1159,6 @@ class Identifier:
             f.alpha = a
             f.method = np.where(np.isfinite(a), METHOD_INTRA, METHOD_NONE).astype(np.int8)
             f.hops = np.where(np.isfinite(a), 0, _NO_HOPS).astype(np.int32)
-            f.count_depth = np.zeros(f.n_lines, np.int32)
             f.blocked = f.contour_intra.copy() if cfg.contours else np.zeros(f.n_lines, bool)
         if cfg.contours and cfg.inter:
             self._track_contours(W)
@@ -1360,10 +1356,8 @@ class Identifier:
             idf = np.isfinite(a)
             un = ~idf
             # What each identified neighbour implies: the next plane towards the line.
-            # Neighbours counted themselves extend a chain only so far from direct evidence.
-            fresh = idf & (f.count_depth < cfg.count_max_chain)
-            okA = un & A_ok & fresh[Ai] & (pol[Ai] != pol)
-            okB = un & B_ok & fresh[Bi] & (pol[Bi] != pol)
+            okA = un & A_ok & idf[Ai] & (pol[Ai] != pol)
+            okB = un & B_ok & idf[Bi] & (pol[Bi] != pol)
             if not (okA.any() or okB.any()):
                 break
             impA = a[Ai] - s_of[Ai]
@@ -1434,9 +1428,6 @@ class Identifier:
                 n_refused = int(refused.sum())
                 break
             hc = np.minimum(np.where(okA, f.hops[Ai], _NO_HOPS), np.where(okB, f.hops[Bi], _NO_HOPS)) + 1
-            dc = np.minimum(np.where(okA, f.count_depth[Ai], _NO_HOPS),
-                            np.where(okB, f.count_depth[Bi], _NO_HOPS)) + 1
-            f.count_depth = np.where(new, dc, f.count_depth).astype(np.int32)
             f.alpha = np.where(new, cand, f.alpha)
             f.method = np.where(new, METHOD_COUNTING, f.method).astype(np.int8)
             f.hops = np.where(new, np.minimum(hc, _NO_HOPS), f.hops).astype(np.int32)
@@ -1484,6 +1475,15 @@ class Identifier:
 # ----------------------------------------------------------------------------------------------
 # Intra-frame crossings
 # ----------------------------------------------------------------------------------------------
+
+def _plausible_beta(hline: HLine, beta: float, rig: Rig, *, z_range_m=(0.2, 50.0),
+                    min_fraction: float = 0.9) -> bool:
+    """Whether a (predicted) β puts most of the frame's H-line at sensible depths."""
+    z = hline_depth_m(hline, beta, rig)
+    found = np.isfinite(hline.row_px)
+    ok = np.isfinite(z) & (z >= z_range_m[0]) & (z <= z_range_m[1])
+    return bool(ok.sum() >= min_fraction * max(found.sum(), 1))
+
 
 def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np.ndarray, int]:
     """α of every line from its crossing with the H-line (Eq. 4), NaN where none is accepted.

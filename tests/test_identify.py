@@ -1,0 +1,421 @@
+"""Identification of V-lines and depth on the lines (irdepth.identify, irdepth.hplane).
+
+Measured against the simulator's ground truth on short 320×240 captures, simulated once per
+module: oracle features (irdepth.sim.oracle: the true laser rows and stripe edges, degraded by
+noise and drop-outs) feed the identification, and every figure is the one of
+irdepth.evaluate.line_depth_metrics on the true foreground.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from irdepth.errors import InputError
+from irdepth.evaluate import line_depth_metrics
+from irdepth.hplane import SweepTracker, fit_sweep, hline_depth_m, strip_beta
+from irdepth.identify import (FrameLines, Identifier, IdentifyConfig, frame_counts,
+                              identify_sequence, line_depth_m, sparse_depth_image)
+from irdepth.recording import Recording
+from irdepth.rig import ReferenceStrip, StripeLight, default_rig
+from irdepth.sim.lights import Sweep
+from irdepth.sim.oracle import OracleNoise, oracle_frame
+from irdepth.sim.simulate import simulate
+from irdepth.types import METHOD_INTRA, HLine, VLines
+
+W, H = 320, 240
+N_FRAMES = 24
+# Tolerances, in one place.
+GOAL_IDENT_OFFLINE = 0.95
+GOAL_IDENT_CAUSAL = 0.85
+GOAL_GROSS = 0.005
+GOAL_REL = 0.003
+BETA_PX = 0.5            # |Δβ|·fy of a measured or predicted β
+NOISE = OracleNoise(row_sigma_px=0.2, col_sigma_px=0.05, hline_drop=0.03, vline_drop=0.03, seed=7)
+
+
+@pytest.fixture(scope="module")
+def objects(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ident") / "objects"
+    simulate(path, scene="objects", n_frames=N_FRAMES, rig=default_rig(W, H), seed=3, overwrite=True)
+    return Recording(path)
+
+
+@pytest.fixture(scope="module")
+def mirrored(tmp_path_factory):
+    """Stripe light on the left (Sx < 0) and the reference strip on the right side."""
+    rig = default_rig(W, H)
+    rig = rig.replace(stripe_light=StripeLight(position_m=(-0.45, 0.0, 0.0)),
+                      reference_strip=ReferenceStrip(columns_px=(300, 316),
+                                                     plane=rig.reference_strip.plane))
+    path = tmp_path_factory.mktemp("ident") / "mirrored"
+    simulate(path, scene="objects", n_frames=20, rig=rig, seed=4, overwrite=True)
+    return Recording(path)
+
+
+def _features(rec, noise=OracleNoise()):
+    vp, bt = rec.gt_vplanes(), rec.gt_hplane()
+    return [(i,) + oracle_frame(rec, i, noise=noise, vplanes=vp, betas=bt) for i in range(rec.n_ir)]
+
+
+@pytest.fixture(scope="module")
+def features(objects):
+    return _features(objects, NOISE)
+
+
+def _line_metrics(rec, results):
+    """line_depth_metrics over the foreground line pixels of all frames (truth at the pixel)."""
+    z_all, zt_all, id_all = [], [], []
+    for fl in results:
+        d, m = rec.gt_ir_depth_m(fl.index), rec.gt_ir_mask(fl.index)
+        z = line_depth_m(fl.vlines, fl.alpha, rec.rig)
+        r = fl.vlines.row.astype(np.int64)
+        c = np.clip(np.round(fl.vlines.col_px).astype(np.int64), 0, W - 1)
+        fg = m[r, c]
+        z_all.append(z[fg])
+        zt_all.append(d[r, c][fg])
+        id_all.append(np.isfinite(z[fg]))
+    return line_depth_metrics(np.concatenate(z_all), np.concatenate(zt_all), np.concatenate(id_all))
+
+
+# ----------------------------------------------------------------------------------------------
+# H-plane
+# ----------------------------------------------------------------------------------------------
+
+def test_strip_beta_matches_truth_with_detected_hline(objects):
+    """β from the real H-line detector on the reference strip, against gt/hplane.csv."""
+    from irdepth.hline import hline_candidates, locate_hline
+
+    rig, truth = objects.rig, objects.gt_hplane()
+    frames = [objects.ir_frame(i) for i in range(objects.n_ir)]
+    cands = [hline_candidates(f) for f in frames]
+    err = []
+    for i in range(1, objects.n_ir - 1):
+        hl = locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
+                          next_response=cands[i + 1][1])
+        beta, n = strip_beta(hl, rig, objects.gt_ir_mask(i))
+        if np.isfinite(beta):
+            err.append(abs(beta - truth[i]) * rig.ir_camera.fy_px)
+    assert len(err) >= 0.6 * (objects.n_ir - 2)     # the line leaves the view in some frames
+    assert np.median(err) < BETA_PX
+    assert np.percentile(err, 90) < 2 * BETA_PX
+
+
+def test_hline_depth_matches_truth(objects):
+    """Depth of every true H-line pixel (ray–plane intersection) with the true β."""
+    rig, truth = objects.rig, objects.gt_hplane()
+    z, zt = [], []
+    for i, hl, _, _ in _features(objects):
+        zh = hline_depth_m(hl, truth[i], rig)
+        c = np.flatnonzero(np.isfinite(zh))
+        r = np.clip(np.round(hl.row_px[c]).astype(int), 0, H - 1)
+        d = objects.gt_ir_depth_m(i)
+        z.append(zh[c])
+        zt.append(d[r, c])
+    m = line_depth_metrics(np.concatenate(z), np.concatenate(zt), np.ones(sum(map(len, z)), bool))
+    # The truth is sampled at the pixel nearest the sub-pixel row: a small residual remains.
+    assert m["median_rel_error"] < 1e-3
+    assert m["gross_fraction"] < 0.01
+    assert m["n_identified"] > 1000
+
+
+def test_hline_depth_exact_on_a_plane():
+    rig = default_rig(W, H)
+    cam = rig.ir_camera
+    beta, z0 = 0.1, 2.0
+    # A fronto-parallel plane z = z0 meets the laser plane y − My = β·z at y = My + β·z0.
+    row = cam.cy_px + cam.fy_px * (rig.my_m + beta * z0) / z0
+    hl = HLine(row_px=np.full(W, row))
+    z = hline_depth_m(hl, beta, rig)
+    np.testing.assert_allclose(z, z0, rtol=1e-9)
+
+
+@pytest.mark.parametrize("waveform", ["triangle", "sawtooth"])
+def test_sweep_fit_predicts_hidden_frames(waveform):
+    """A steady sweep seen only while the line is in view and the strip visible: the fitted
+    model predicts β where the strip is hidden, for both waveforms; the true rate (2.13 Hz)
+    differs from the rig's nominal 2 Hz."""
+    fps, fy = 30.0, 290.0
+    sweep = Sweep(beta_min=-0.33, beta_max=0.65, sweep_hz=2.13, waveform=waveform, phase=0.2)
+    t = np.arange(150)
+    beta = sweep.beta(t / fps)
+    rng = np.random.default_rng(5)
+    seen = (beta > -0.28) & (beta < 0.55)                    # the line leaves the view
+    hidden = (t >= 60) & (t < 95)                             # the subject hides the strip
+    meas = beta + rng.normal(0.0, 0.1 / fy, len(t))
+    use = seen & ~hidden
+    model = fit_sweep(t[use], meas[use], fy_px=fy, nominal_period_frames=fps / 2.0)
+    assert model is not None
+    assert abs(model.period_frames - fps / 2.13) < 0.01
+    assert model.waveform == waveform
+    err = np.abs(model.beta(t) - beta) * fy
+    assert np.max(err[hidden & seen]) < BETA_PX
+    # The streaming tracker gives the same, from the past only.
+    rig = default_rig(W, H)
+    tr = SweepTracker(rig, refit_every=5)
+    for k in range(60):
+        if use[k]:
+            tr.add(k, meas[k])
+    pred = np.array([tr.predict(k) for k in range(60, 95)])
+    assert np.max((np.abs(pred - beta[60:95]) * fy)[seen[60:95]]) < BETA_PX
+
+
+def test_sweep_fit_refuses_noise():
+    rng = np.random.default_rng(1)
+    t = np.arange(100)
+    assert fit_sweep(t, rng.uniform(-0.3, 0.6, 100), fy_px=290.0) is None
+    assert fit_sweep(t[:5], np.zeros(5), fy_px=290.0) is None
+
+
+def test_sweep_prediction_when_the_strip_is_hidden(objects, features):
+    """Hide the strip (silhouette over its columns) for frames 16–21, after one sweep period
+    seen: β is predicted, flagged, and within half a row; without sweep prediction those
+    frames have no β."""
+    c0, c1 = objects.rig.reference_strip.columns_px
+    hidden = range(16, 22)
+    feats = []
+    for i, hl, vl, sil in features:
+        if i in hidden:
+            sil = sil.copy()
+            sil[:, c0:c1 + 1] = True
+        feats.append((i, hl, vl, sil))
+    truth = objects.gt_hplane()
+    fy = objects.rig.ir_camera.fy_px
+    res = identify_sequence(objects.rig, feats, IdentifyConfig())
+    plain = identify_sequence(objects.rig, feats, IdentifyConfig(sweep_prediction=False))
+    n_pred = 0
+    for fl, fp in zip(res, plain):
+        if fl.index in hidden and np.isfinite(fl.hline.row_px).any():
+            assert fl.beta_predicted
+            assert abs(fl.beta - truth[fl.index]) * fy < BETA_PX
+            assert not np.isfinite(fp.beta)
+            n_pred += 1
+        elif np.isfinite(fl.beta):
+            assert not fl.beta_predicted or fl.index not in hidden
+    assert n_pred >= 4
+
+
+# ----------------------------------------------------------------------------------------------
+# Identification and depth
+# ----------------------------------------------------------------------------------------------
+
+def test_offline_goals_on_degraded_oracle_features(objects, features):
+    res = identify_sequence(objects.rig, features, IdentifyConfig())
+    m = _line_metrics(objects, res)
+    assert m["identified_fraction"] >= GOAL_IDENT_OFFLINE
+    assert m["gross_fraction"] <= GOAL_GROSS
+    assert m["median_rel_error"] <= GOAL_REL
+    assert m["n_pixels"] > 5000
+
+
+def test_paper_method_alone_meets_the_goals_and_each_step_adds(objects, features):
+    """The paper's methods added in order identify more at each step (plain: no catalogue, no
+    sweep prediction)."""
+    plain = dict(catalogue=False, sweep_prediction=False)
+    steps = [dict(plain, inter=False, counting=False, inter_again=False),
+             dict(plain, counting=False, inter_again=False), dict(plain)]
+    frac = [_line_metrics(objects, identify_sequence(objects.rig, features, IdentifyConfig(**kw)))
+            for kw in steps]
+    assert frac[0]["identified_fraction"] < 0.5          # crossings alone: a few lines per frame
+    assert frac[1]["identified_fraction"] > frac[0]["identified_fraction"] + 0.3
+    assert frac[2]["identified_fraction"] >= frac[1]["identified_fraction"]
+    assert frac[2]["identified_fraction"] >= GOAL_IDENT_OFFLINE
+    assert frac[2]["gross_fraction"] <= GOAL_GROSS
+    off = _line_metrics(objects, identify_sequence(objects.rig, features, IdentifyConfig(intra=False)))
+    assert off["identified_fraction"] == 0.0             # nothing to propagate without crossings
+
+
+def test_catalogue_learns_the_planes_from_noisy_crossings():
+    """Crossings scattered by 0.1 step around equally spaced planes (plus a slight curvature,
+    a screen not parallel to the image, and a few outliers): the catalogue's planes are ten
+    times more precise than a single crossing, and it snaps, refuses and steps correctly."""
+    from irdepth.identify import PlaneCatalogue
+
+    step = 0.0276
+    k = np.arange(-8, 9)
+    planes = {1: 0.01 + 2 * step * k + 2e-5 * k * k, -1: 0.012 + step + 2 * step * k + 2e-5 * k * k}
+    rng = np.random.default_rng(2)
+    cat = PlaneCatalogue()
+    for _ in range(12):                                    # twelve frames of crossings
+        alpha, pol = [], []
+        for p in (1, -1):
+            idx = rng.integers(2, 15, 6)
+            alpha.append(planes[p][idx] + rng.normal(0.0, 0.1 * step, 6))
+            pol.append(np.full(6, p))
+        alpha.append(rng.uniform(-0.3, 0.3, 1))            # an outline's crossing
+        pol.append(np.array([1]))
+        cat.add(np.concatenate(alpha), np.concatenate(pol), step)
+    for p in (1, -1):
+        lat = cat.lattice[p]
+        assert lat is not None
+        inner = planes[p][3:14]
+        got = cat.trusted(p)
+        err = np.array([np.min(np.abs(got - a)) for a in inner])
+        assert np.median(err) < 0.03 * step and err.max() < 0.05 * step   # one crossing: 0.1
+    st = cat.steps()
+    assert abs(st[1] - (planes[1][8] - planes[-1][7])) < 0.05 * step
+    assert abs(st[-1] - (planes[-1][8] - planes[1][8])) < 0.05 * step
+    a, status = cat.snap(np.array([planes[1][6] + 0.2 * step, planes[1][6] + step,
+                                   planes[-1][6]]), np.array([1, 1, 1]), step, 2 * step)
+    assert status.tolist() == [1, -1, -1]                  # snapped; between planes; other polarity
+    assert abs(a[0] - planes[1][6]) < 0.04 * step and np.isnan(a[1]) and np.isnan(a[2])
+    nxt = cat.next_plane(np.array([planes[1][6]]), np.array([-1]), +1, step)
+    assert abs(nxt[0] - planes[-1][5]) < 0.04 * step       # to the right: the next lower α
+
+
+def test_causal_goal(objects, features):
+    res = identify_sequence(objects.rig, features, IdentifyConfig(causal=True))
+    m = _line_metrics(objects, res)
+    assert m["identified_fraction"] >= GOAL_IDENT_CAUSAL
+    assert m["gross_fraction"] <= GOAL_GROSS
+
+
+def test_light_on_the_left_and_strip_on_the_right(mirrored):
+    rig = mirrored.rig
+    assert rig.sx_m < 0 and rig.reference_strip.columns_px[0] > W // 2
+    feats = _features(mirrored, NOISE)
+    truth = mirrored.gt_hplane()
+    n = 0
+    for i, hl, _, sil in feats:
+        beta, _ = strip_beta(hl, rig, sil)
+        if np.isfinite(beta):
+            assert abs(beta - truth[i]) * rig.ir_camera.fy_px < BETA_PX
+            n += 1
+    assert n >= 10
+    m = _line_metrics(mirrored, identify_sequence(rig, feats, IdentifyConfig()))
+    assert m["identified_fraction"] >= GOAL_IDENT_OFFLINE
+    assert m["gross_fraction"] <= GOAL_GROSS
+    assert m["median_rel_error"] <= GOAL_REL
+
+
+def test_streaming_emits_every_frame_once_in_order_with_bounded_window(objects, features):
+    lag = 6
+    ident = Identifier(objects.rig, IdentifyConfig(lag_frames=lag))
+    out = []
+    for k, f in enumerate(features):
+        got = ident.push(*f)
+        assert len(ident.window) <= lag
+        assert len(got) == (1 if k >= lag else 0)
+        out.extend(got)
+    out.extend(ident.flush())
+    assert [fl.index for fl in out] == list(range(len(features)))
+    causal = Identifier(objects.rig, IdentifyConfig(causal=True))
+    for f in features:
+        got = causal.push(*f)
+        assert [fl.index for fl in got] == [f[0]]      # live: every frame final at once
+
+
+def test_exact_oracle_features_identify_every_line_on_its_true_plane(objects):
+    """Without noise every identified line lies on a true plane (α within 1e-3 of one)."""
+    feats = _features(objects)
+    vp = objects.gt_vplanes()
+    res = identify_sequence(objects.rig, feats, IdentifyConfig())
+    n = 0
+    for fl in res:
+        for s in np.flatnonzero(np.isfinite(fl.alpha)):
+            planes = vp["alpha"][vp["polarity"] == fl.vlines.polarity[s]]
+            assert np.min(np.abs(planes - fl.alpha[s])) < 1e-3
+            n += 1
+    assert n > 200
+
+
+def test_line_depth_is_eq6_and_sparse_image_holds_it():
+    rig = default_rig(W, H)
+    cam = rig.ir_camera
+    z0, alpha = 2.5, 0.04
+    # On z = z0 the plane x = Sx − α·z is at x = Sx − α·z0: column from the projection.
+    col = cam.cx_px + cam.fx_px * (rig.sx_m - alpha * z0) / z0
+    rows = np.arange(50, 90, dtype=np.int32)
+    vl = VLines(row=rows, col_px=np.full(len(rows), col), start=np.array([0, len(rows)]),
+                polarity=np.array([1], np.int8))
+    z = line_depth_m(vl, np.array([alpha]), rig)
+    np.testing.assert_allclose(z, z0, rtol=1e-9)
+    assert np.all(np.isnan(line_depth_m(vl, np.array([np.nan]), rig)))
+    fl = FrameLines(index=0, hline=HLine(row_px=np.full(W, np.nan)), beta=float("nan"),
+                    beta_predicted=False, vlines=vl, alpha=np.array([alpha]),
+                    method=np.array([METHOD_INTRA], np.int8),
+                    confidence=np.ones(len(rows), np.float32))
+    img = sparse_depth_image(fl, rig)
+    assert img.dtype == np.uint16 and img.shape == (H, W)
+    assert np.all(img[rows, int(round(col))] == 2500)
+    assert (img > 0).sum() == len(rows)
+    c = frame_counts(fl)
+    assert c["lines"] == 1 and c["identified"] == 1 and c["identified_pixels"] == len(rows)
+    assert c["by_method"]["intra"] == 1 and not c["beta_known"]
+
+
+def test_frame_counts_add_up(objects, features):
+    res = identify_sequence(objects.rig, features[:10], IdentifyConfig())
+    for fl in res:
+        c = frame_counts(fl)
+        assert sum(c["by_method"].values()) == c["identified"] <= c["lines"]
+        assert c["identified"] == int(np.isfinite(fl.alpha).sum())
+        assert len(fl.confidence) == c["line_pixels"]
+        conf = np.asarray(fl.confidence)
+        ident_px = np.isfinite(fl.alpha)[fl.vlines.segment_of_pixel]
+        assert np.all(conf[~ident_px] == 0) and np.all(conf[ident_px] > 0) and conf.max() <= 1
+
+
+def test_confidence_is_lower_near_the_outline(objects, features):
+    res = identify_sequence(objects.rig, features, IdentifyConfig())
+    near, far = [], []
+    for fl in res:
+        sil = features[fl.index][3]
+        import cv2
+
+        dist = cv2.distanceTransform(sil.astype(np.uint8), cv2.DIST_L2, 3)
+        r = fl.vlines.row
+        c = np.clip(np.round(fl.vlines.col_px).astype(int), 0, W - 1)
+        ok = np.isfinite(fl.alpha)[fl.vlines.segment_of_pixel]
+        d = dist[r, c]
+        near.append(np.asarray(fl.confidence)[ok & (d < 1.5)])
+        far.append(np.asarray(fl.confidence)[ok & (d > 5)])
+    assert np.mean(np.concatenate(near)) < 0.6 * np.mean(np.concatenate(far))
+
+
+# ----------------------------------------------------------------------------------------------
+# Odd input and errors
+# ----------------------------------------------------------------------------------------------
+
+def test_empty_frames_do_not_crash():
+    rig = default_rig(W, H)
+    ident = Identifier(rig, IdentifyConfig(lag_frames=2))
+    empty_h = HLine(row_px=np.full(W, np.nan))
+    out = []
+    for i in range(5):
+        out += ident.push(i, empty_h, VLines.empty(), np.zeros((H, W), bool))
+    out += ident.flush()
+    assert len(out) == 5
+    for fl in out:
+        assert fl.alpha.shape == (0,) and not np.isfinite(fl.beta)
+        assert frame_counts(fl)["lines"] == 0
+        assert not sparse_depth_image(fl, rig).any()
+
+
+def test_input_errors_name_the_problem():
+    rig = default_rig(W, H)
+    ident = Identifier(rig)
+    hl = HLine(row_px=np.full(W, np.nan))
+    sil = np.zeros((H, W), bool)
+    with pytest.raises(InputError, match="frame 0: silhouette has shape"):
+        ident.push(0, hl, VLines.empty(), np.zeros((10, 10), bool))
+    with pytest.raises(InputError, match=r"frame 0: HLine.row_px has shape \(5,\)"):
+        ident.push(0, HLine(row_px=np.zeros(5)), VLines.empty(), sil)
+    bad = VLines(row=np.array([1, 2], np.int32), col_px=np.array([3.0, np.nan]),
+                 start=np.array([0, 2]), polarity=np.array([1], np.int8))
+    with pytest.raises(InputError, match="frame 0: vlines: columns outside the IR image or not finite"):
+        ident.push(0, hl, bad, sil)
+    ident.push(3, hl, VLines.empty(), sil)
+    with pytest.raises(InputError, match="frame 2 after frame 3"):
+        ident.push(2, hl, VLines.empty(), sil)
+    with pytest.raises(InputError, match="IdentifyConfig.link_min_score"):
+        IdentifyConfig(link_min_score=-0.1)
+    with pytest.raises(InputError, match="IdentifyConfig.lag_frames"):
+        IdentifyConfig(lag_frames=2.5)
+    with pytest.raises(InputError, match="alpha: shape"):
+        line_depth_m(VLines.empty(), np.zeros(3), rig)
+    with pytest.raises(InputError, match="OracleNoise.hline_drop"):
+        OracleNoise(hline_drop=1.5)
+    with pytest.raises(InputError, match="HLine.row_px: shape"):
+        hline_depth_m(HLine(row_px=np.zeros(3)), 0.1, rig)
