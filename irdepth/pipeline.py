@@ -83,8 +83,11 @@ class _Span:
         self.t.n[self.name] += 1
 
 
-def _line_samples(fl: FrameLines, rig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Identified line pixels and H-line pixels with their depth: rows, cols, depth_m, confidence."""
+def _line_samples(fl: FrameLines, rig, silhouette: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Identified line pixels and H-line pixels with their depth: rows, cols, depth_m, confidence.
+
+    H-line pixels are kept only inside the IR silhouette (the subject), as the V-lines are."""
     vl = fl.vlines
     z = line_depth_m(vl, fl.alpha, rig)
     ok = np.isfinite(z) & (z > 0)
@@ -92,6 +95,9 @@ def _line_samples(fl: FrameLines, rig) -> tuple[np.ndarray, np.ndarray, np.ndarr
     if np.isfinite(fl.beta):
         zh = hline_depth_m(fl.hline, fl.beta, rig)
         hc = np.flatnonzero(np.isfinite(zh) & (zh > 0))
+        if silhouette is not None and len(hc):
+            r = np.clip(np.round(fl.hline.row_px[hc]).astype(np.int64), 0, silhouette.shape[0] - 1)
+            hc = hc[silhouette[r, hc]]
         rows.append(fl.hline.row_px[hc])
         cols.append(hc.astype(np.float64))
         depth.append(zh[hc])
@@ -162,7 +168,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         nonlocal video, n_vis_done
         with timer("triangulate"):
             sparse_mm = sparse_depth_image(fl, rig)
-            rows, cols, depth, conf = _line_samples(fl, rig)
+            rows, cols, depth, conf = _line_samples(fl, rig, silhouettes.pop(fl.index, None))
             vl = fl.vlines
             z_lines = line_depth_m(vl, fl.alpha, rig)
         with timer("write"):
@@ -221,12 +227,15 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             hl = locate_hline(resp, mask, height_px=config.laser_height_px, **kw)
         with timer("silhouette"):
             sil = ir_silhouette(frame, bg_ir, hline=hl)
+            silhouettes[j] = sil  # held until the frame leaves the identification window
         with timer("vlines"):
             vl = detect_vlines(frame, sil, hline=hl)
         with timer("identify"):
             finals = ident.push(j, hl, vl, sil)
         for fl in finals:
             emit(fl)
+
+    silhouettes: dict[int, np.ndarray] = {}
 
     def others_of(j: int, last: int) -> list[int]:
         """The two frames that clean frame j's H-line (nearest first, inside [start, last])."""
