@@ -470,7 +470,7 @@ class SweepTracker:
     """Streaming sweep model: measured β in, predicted β out, with bounded memory.
 
     Holds at most ``max_samples`` recent measurements and refits after every ``refit_every``
-    new ones (and on demand when a prediction is asked for and new samples exist).
+    new ones (less often while no model fits: the full search is the expensive part).
 
     Parameters
     ----------
@@ -517,7 +517,9 @@ class SweepTracker:
                       max_rms_px=self.max_rms_px, min_cycles=self.min_cycles, init=self.model)
         if m is not None:
             self.model = m
-            self._wait = self.refit_every
+            # A model that fits many samples changes little with a few more: refit less often
+            # as the samples grow (at most every 4·refit_every), which bounds the cost.
+            self._wait = int(min(max(self.refit_every, len(self.samples) // 4), 4 * self.refit_every))
         else:
             # No fit yet (too short a span, or no steady sweep): wait longer before the next
             # full search, which is the expensive part.
@@ -525,8 +527,12 @@ class SweepTracker:
         return self.model
 
     def predict(self, frame: int | float) -> float:
-        """β predicted at a frame, NaN if there is no model yet."""
-        if self._new and (self.model is None or self._new >= max(1, self.refit_every // 2)):
+        """β predicted at a frame, NaN if there is no model yet.
+
+        Refits only while there is no model, and then at most every ``refit_every // 2`` new
+        samples (:meth:`add` refits otherwise): a refit on every prediction ran the full period
+        search on every frame while no model existed, which dominated the identification's cost."""
+        if self.model is None and self._new >= max(1, self.refit_every // 2):
             self.refit()
         if self.model is None:
             return float("nan")

@@ -47,8 +47,9 @@ Beyond the paper, each switchable (:class:`IdentifyConfig`):
   that contradicts a well-fitted sweep replaced by the prediction.
 
 Streaming, bounded memory: :class:`Identifier` holds a window of ``lag`` frames (about one sweep
-period offline, 0 in ``causal`` mode), re-solves it on every new frame, and emits the oldest frame
-once it leaves the window; the emitted frame's α stay fixed and seed the next frames.
+period offline, 0 in ``causal`` mode), re-solves it every ``solve_every`` frames (every frame in
+causal mode), and emits the oldest frames once they leave the window; an emitted frame's α stay
+fixed and seed the next frames.
 """
 from __future__ import annotations
 
@@ -104,6 +105,14 @@ class IdentifyConfig:
     lag_frames: int | None = None
     """Frames held before a frame is final (offline); None: one sweep period,
     ceil(ir_fps / sweep_hz), or 15 if the rig gives no sweep rate. Ignored when causal."""
+    solve_every: int = 1
+    """Offline: re-solve the window (and emit the frames that left it) only every this many
+    pushes, so that the window passes cost 1/solve_every of a per-push solve; every emitted
+    frame still has at least ``lag`` later frames behind it. 1 = re-solve on every push (the
+    window holds up to ``lag`` frames between pushes, otherwise up to lag + solve_every − 1).
+    Ignored when causal. Measured on the simulated walk (640×480, 120 frames, oracle
+    features): 2 and 4 lose 0.02 and 0.05 of the identified fraction (cause not found yet),
+    hence the default 1."""
 
     # -- H-plane --------------------------------------------------------------------------------
     strip_agree_px: float = 1.0
@@ -180,6 +189,23 @@ class IdentifyConfig:
     contours: bool = True
     """Mark lines where the H-line jumps right at the line (occluding contours: vertical edges
     that are no stripe edges), carry the mark along the tracking, and identify none of them."""
+    hline_check: bool = True
+    """Refuse a tracked or counted α where the line passes the H-line and the depth that α gives
+    there agrees with the H-line's depth at none of the columns beside the line (a line that
+    took a nearby stripe edge's α — an occluding contour, an arm's outline — lies off that
+    plane, and the H-line, which measures depth directly, says so)."""
+    hline_check_tol: float = 0.25
+    """…agreement within this fraction of a step in α (a step is half a stripe period; 0.25 is
+    about 2 px of column, 5 cm of depth at 2.5 m with the default rig)."""
+    hline_check_cols: int = 2
+    """…H-line columns on each side of the line that the depth is compared with."""
+    spike_check: bool = True
+    """Refuse a tracked or counted α that puts the line's depth in front of (or behind) both its
+    identified row neighbours, which lie on one surface with it: a depth spike of one line
+    is a line on the wrong plane (a contour that took a stripe edge's α), not a surface."""
+    spike_rel: float = 0.02
+    """…the line's depth differs from each neighbour's, in the same direction, by more than this
+    fraction of the depth (2 % is 5 cm at 2.5 m, the gross-error limit)."""
     unique_planes: bool = True
     """Refuse one of two lines of the same α side by side in the same rows (see
     ``Identifier._unique``)."""
@@ -235,7 +261,7 @@ class IdentifyConfig:
         if len(self.method_confidence) != len(METHOD_NAMES):
             fail("method_confidence", f"expected {len(METHOD_NAMES)} factors")
         for name in ("cat_min_support", "cat_buffer", "cat_max_planes", "strip_min_columns",
-                     "sweep_refit_every", "sweep_max_samples"):
+                     "sweep_refit_every", "sweep_max_samples", "solve_every"):
             if getattr(self, name) < 1:
                 fail(name, "must be at least 1")
 
@@ -267,7 +293,9 @@ class FrameLines:
         (identifications that fit no catalogue plane), ``counting`` (counting candidates that
         failed the checks), ``conflicts`` (lines whose forward and backward chains disagreed),
         ``duplicates`` (lines that lost their α to a line of the same α beside them), ``beta``
-        (strip readings replaced by the sweep prediction).
+        (strip readings replaced by the sweep prediction), ``hline`` (tracked or counted α that
+        the H-line's depth beside the line contradicts, ``hline_check``), ``spikes`` (lines
+        refused as depth spikes between their neighbours, ``spike_check``).
 
     Notes
     -----
@@ -670,7 +698,8 @@ class _Frame:
         self.vlines = vlines
         self.beta = float("nan")
         self.beta_predicted = False
-        self.rejected = dict(crossings=0, catalogue=0, counting=0, conflicts=0, duplicates=0, beta=0)
+        self.rejected = dict(crossings=0, catalogue=0, counting=0, conflicts=0, duplicates=0, beta=0,
+                             hline=0, spikes=0)
         H, W = rig.ir_camera.shape
         sil = silhouette
         S = vlines.n_segments
@@ -726,6 +755,7 @@ class _Frame:
         # State
         self.alpha_intra = np.full(L, np.nan)
         self.contour_intra = np.zeros(L, bool)
+        self.alpha_check = None                      # (L, C) α the H-line allows, NaN = none
         self.alpha = np.full(L, np.nan)
         self.method = np.zeros(L, np.int8)
         self.hops = np.full(L, _NO_HOPS, np.int32)   # frames to the nearest crossing
@@ -1108,6 +1138,9 @@ class Identifier:
                         g.beta, g.beta_predicted = b, True
                         if cfg.intra:
                             self._intra(g, learn=False)
+        every = 1 if cfg.causal else int(cfg.solve_every)
+        if len(self.window) < self.lag + every:
+            return []
         self._solve()
         out = []
         while len(self.window) > self.lag:
@@ -1125,8 +1158,9 @@ class Identifier:
 
     # -- intra-frame ----------------------------------------------------------------------------
     def _intra(self, f: _Frame, *, learn: bool) -> None:
-        alpha, ucol, n_rej, contour = _crossings(f, self.rig, self.cfg)
+        alpha, ucol, n_rej, contour, check = _crossings(f, self.rig, self.cfg)
         f.alpha_intra = alpha
+        f.alpha_check = check if self.cfg.hline_check else None
         f.contour_intra = contour
         f.rejected["crossings"] = n_rej
         if not learn:
@@ -1160,6 +1194,7 @@ class Identifier:
             f.method = np.where(np.isfinite(a), METHOD_INTRA, METHOD_NONE).astype(np.int8)
             f.hops = np.where(np.isfinite(a), 0, _NO_HOPS).astype(np.int32)
             f.blocked = f.contour_intra.copy() if cfg.contours else np.zeros(f.n_lines, bool)
+            f.rejected["hline"] = 0
         if cfg.contours and cfg.inter:
             self._track_contours(W)
         if cfg.inter:
@@ -1173,6 +1208,9 @@ class Identifier:
             self._forward(W, METHOD_INTER_AGAIN)
             if not cfg.causal:
                 self._backward(W, METHOD_INTER_AGAIN)
+        if cfg.spike_check:
+            for f in W:
+                self._spikes(f)
         if cfg.unique_planes:
             for f in W:
                 self._unique(f)
@@ -1203,6 +1241,57 @@ class Identifier:
         if not cfg.causal:
             for k in range(len(W) - 2, -1, -1):
                 carry(W[k + 1].link, W[k + 1].blocked, W[k], False)
+
+    def _hline_agrees(self, f: _Frame, lines: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+        """Whether α (K,) for lines (K,) agrees with what the H-line allows where they pass it
+        (True where the line does not pass it, or nothing is known)."""
+        ok = np.ones(len(lines), bool)
+        chk = f.alpha_check
+        if chk is None or len(lines) == 0:
+            return ok
+        g = self.step_guess()
+        if not np.isfinite(g):
+            return ok
+        c = chk[lines]
+        known = np.isfinite(c).any(axis=1)
+        with np.errstate(invalid="ignore"):
+            d = np.nanmin(np.where(np.isfinite(c), np.abs(c - alpha[:, None]), np.inf), axis=1)
+        return ~known | (d <= self.cfg.hline_check_tol * g)
+
+    def _spikes(self, f: _Frame) -> None:
+        """Refuse lines whose depth is a spike between their two identified row neighbours
+        (``spike_check``); lines identified at a crossing are kept."""
+        nb = f.nb
+        if nb is None or nb.get("pairs") is None or f.n_lines < 3:
+            return
+        pr = nb["pairs"]
+        lp, rp = nb["left_pair"], nb["right_pair"]
+        a = f.alpha
+        sel = np.flatnonzero((lp >= 0) & (rp >= 0) & np.isfinite(a) & (f.method != METHOD_INTRA))
+        if len(sel) == 0:
+            return
+        li, ri = nb["left"][sel], nb["right"][sel]
+        ok = np.isfinite(a[li]) & np.isfinite(a[ri])
+        sel, li, ri = sel[ok], li[ok], ri[ok]
+        if len(sel) == 0:
+            return
+        pl, pq = lp[sel], rp[sel]
+        sx = self.rig.sx_m
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z_l = sx / (pr["vx_left"][pl] + a[li])
+            z_ma = sx / (pr["vx_right"][pl] + a[sel])
+            z_mb = sx / (pr["vx_left"][pq] + a[sel])
+            z_r = sx / (pr["vx_right"][pq] + a[ri])
+            d1 = z_ma - z_l          # step up from the left neighbour
+            d2 = z_mb - z_r          # step up from the right neighbour
+            tol = self.cfg.spike_rel * 0.5 * (z_ma + z_mb)
+            spike = (np.sign(d1) == np.sign(d2)) & (np.abs(d1) > tol) & (np.abs(d2) > tol)
+        drop = sel[spike & np.isfinite(tol)]
+        if len(drop):
+            f.alpha[drop] = np.nan
+            f.method[drop] = METHOD_NONE
+            f.hops[drop] = _NO_HOPS
+            f.rejected["spikes"] = int(len(drop))
 
     def _unique(self, f: _Frame) -> None:
         """One plane meets a continuous surface once per row: two lines of one α side by side in
@@ -1277,6 +1366,14 @@ class Identifier:
         comp = np.zeros(first.sum())
         np.maximum.at(comp, grp[other], s[other])
         accept = (s[first] >= cfg.link_min_score) & (comp < cfg.link_ambiguity * s[first])
+        if cfg.hline_check and accept.any():
+            cf = c[first]
+            agree = self._hline_agrees(child, cf, a[first])
+            n_bad = int((accept & ~agree).sum())
+            if n_bad:
+                child.rejected["hline"] = child.rejected.get("hline", 0) + n_bad
+                child.blocked[cf[accept & ~agree]] = True
+            accept &= agree
         tgt, ta, th = c[first][accept], a[first][accept], h[first][accept] + 1
         cur = child.alpha[tgt]
         free = ~np.isfinite(cur)
@@ -1418,6 +1515,12 @@ class Identifier:
                 cand[bad] = np.nan
                 refused |= bad
                 new = np.isfinite(cand)
+            if cfg.hline_check and new.any():
+                sel = np.flatnonzero(new)
+                bad = ~self._hline_agrees(f, sel, cand[sel])
+                cand[sel[bad]] = np.nan
+                refused[sel[bad]] = True
+                new = np.isfinite(cand)
             if cat is not None and new.any():
                 sel = np.flatnonzero(new)
                 snapped, status = self._catalogue_check(cand[sel], pol[sel])
@@ -1497,7 +1600,7 @@ def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np
     h = np.asarray(f.hline.row_px, np.float64)
     W = len(h)
     if L == 0 or not np.isfinite(f.beta) or not np.isfinite(h).any():
-        return alpha, ucol, 0, np.zeros(L, bool)
+        return alpha, ucol, 0, np.zeros(L, bool), None
     # H-line row at each line pixel's column (linear between columns).
     c = f.p_col
     c0 = np.clip(np.floor(c).astype(np.int64), 0, W - 1)
@@ -1511,7 +1614,7 @@ def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np
         ((d[:-1] <= 0) & (d[1:] > 0)) | ((d[:-1] >= 0) & (d[1:] < 0)))
     k = np.flatnonzero(sc)
     if len(k) == 0:
-        return alpha, ucol, 0, np.zeros(L, bool)
+        return alpha, ucol, 0, np.zeros(L, bool), None
     line = f.p_line[k]
     den = d[k] - d[k + 1]
     tt = np.where(den != 0, d[k] / np.where(den != 0, den, 1), 0.0)
@@ -1581,7 +1684,26 @@ def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np
             alpha[grp_l[0]] = float(np.median(grp_a))
             ucol[grp_l[0]] = float(np.median(grp_u))
     contour &= ~np.isfinite(alpha)
-    return alpha, ucol, n_rej, contour
+    # What the H-line allows: α of the H-line's depth at the columns beside every crossing
+    # (accepted or not), seen from the crossing's ray; one crossing per line (the first).
+    check = None
+    if cfg.hline_check:
+        kc = int(cfg.hline_check_cols)
+        ccol = np.round(ux).astype(np.int64)[:, None] + np.arange(-kc, kc + 1)[None, :]
+        inside = (ccol >= 0) & (ccol < W)
+        cc2 = np.clip(ccol, 0, W - 1)
+        hr2 = h[cc2]
+        fin = inside & np.isfinite(hr2)
+        ry = rays_at(rig, cc2.ravel(), np.where(fin, hr2, 0.0).ravel())[:, 1].reshape(cc2.shape)
+        ray0 = rays_at(rig, ux, vx_row)[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zc = rig.my_m / (ry - f.beta)
+            ac = rig.sx_m / zc - ray0[:, None]
+        ac = np.where(fin & (zc > 0) & np.isfinite(ac), ac, np.nan)
+        check = np.full((L, 2 * kc + 1), np.nan)
+        first_of = np.unique(line, return_index=True)[1]
+        check[line[first_of]] = ac[first_of]
+    return alpha, ucol, n_rej, contour, check
 
 
 def _line_fit_at_zero(x: np.ndarray, y: np.ndarray, *, fallback: np.ndarray) -> np.ndarray:

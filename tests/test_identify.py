@@ -226,6 +226,17 @@ def test_paper_method_alone_meets_the_goals_and_each_step_adds(objects, features
     assert off["identified_fraction"] == 0.0             # nothing to propagate without crossings
 
 
+def test_depth_consistency_checks_refuse_almost_no_true_line(objects, features):
+    """The H-line check and the spike check (IdentifyConfig.hline_check, spike_check) refuse
+    lines that disagree with the H-line's or the neighbours' depth; on features that lie on the
+    true planes they cost under 1 % of the identified pixels and add no gross error."""
+    on = _line_metrics(objects, identify_sequence(objects.rig, features, IdentifyConfig()))
+    off = _line_metrics(objects, identify_sequence(
+        objects.rig, features, IdentifyConfig(hline_check=False, spike_check=False)))
+    assert on["identified_fraction"] >= off["identified_fraction"] - 0.01
+    assert on["gross_fraction"] <= max(off["gross_fraction"], GOAL_GROSS)
+
+
 def test_catalogue_learns_the_planes_from_noisy_crossings():
     """Crossings scattered by 0.1 step around equally spaced planes (plus a slight curvature,
     a screen not parallel to the image, and a few outliers): the catalogue's planes are ten
@@ -291,7 +302,7 @@ def test_light_on_the_left_and_strip_on_the_right(mirrored):
 
 def test_streaming_emits_every_frame_once_in_order_with_bounded_window(objects, features):
     lag = 6
-    ident = Identifier(objects.rig, IdentifyConfig(lag_frames=lag))
+    ident = Identifier(objects.rig, IdentifyConfig(lag_frames=lag, solve_every=1))
     out = []
     for k, f in enumerate(features):
         got = ident.push(*f)
@@ -299,6 +310,18 @@ def test_streaming_emits_every_frame_once_in_order_with_bounded_window(objects, 
         assert len(got) == (1 if k >= lag else 0)
         out.extend(got)
     out.extend(ident.flush())
+    assert [fl.index for fl in out] == list(range(len(features)))
+    # Solving every 4th push: frames leave in batches of 4, each with ≥ lag later frames seen.
+    every = 4
+    batched = Identifier(objects.rig, IdentifyConfig(lag_frames=lag, solve_every=every))
+    out = []
+    for k, f in enumerate(features):
+        got = batched.push(*f)
+        assert len(batched.window) <= lag + every - 1
+        assert len(got) in (0, every)
+        assert all(fl.index <= k - lag for fl in got)
+        out.extend(got)
+    out.extend(batched.flush())
     assert [fl.index for fl in out] == list(range(len(features)))
     causal = Identifier(objects.rig, IdentifyConfig(causal=True))
     for f in features:
