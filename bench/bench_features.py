@@ -2,7 +2,9 @@
 
 Simulates a capture (or reads one with ``--rec``), runs the three stages on every IR frame as
 the offline pipeline does (each frame's H-line cleaned with its previous and next frame), and
-prints milliseconds per frame for each stage and the figures against ground truth:
+prints milliseconds per frame for each stage — wall clock and the calling thread's CPU time
+(OpenCV limited to ``--cv-threads`` threads, 1 by default, so that the CPU time is all the
+work and does not depend on other processes' load) — and the figures against ground truth:
 
 * H-line: recall of true laser columns within 1 px, false found columns, median error — with
   the response XOR (the default), the mask XOR (the paper's), and no XOR step;
@@ -16,6 +18,7 @@ prints milliseconds per frame for each stage and the figures against ground trut
 The last line printed is one JSON object with everything.
 
     python bench/bench_features.py --scene walk --frames 30
+    python bench/bench_features.py --scene walk --frames 30 --waveform sawtooth --sx -0.45
     python bench/bench_features.py --rec REC
 """
 from __future__ import annotations
@@ -53,11 +56,22 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
     vp = rec.gt_vplanes()
     t = dict(read=0.0, background=0.0, hline_candidates=0.0, hline_locate=0.0, silhouette=0.0,
              vlines=0.0)
+    cpu = dict(hline_candidates=0.0, hline_locate=0.0, silhouette=0.0, vlines=0.0)
 
-    # Warm-up: load the compiled linker before anything is timed.
-    warm = np.zeros((16, 16), np.uint8)
-    warm[:, 8:] = 200
-    detect_vlines(warm)
+    # Warm-up: load (or compile) the compiled kernels of every stage before anything is timed.
+    warm = np.zeros((64, 48), np.uint8)
+    warm[:, 16:32] = 120
+    seq = []
+    for k in range(3):  # a band moving down and a block moving right
+        f = warm.copy()
+        f[10 + 15 * k:18 + 15 * k] += 60
+        f[40:50, 5 + 4 * k:15 + 4 * k] = 200
+        seq.append(f)
+    wc = [hline_candidates(f) for f in seq]
+    wh = locate_hline(wc[1][1], wc[1][0], prev_response=wc[0][1], next_response=wc[2][1])
+    locate_hline(wc[1][1], wc[1][0])
+    ws = ir_silhouette(warm, warm, hline=wh)
+    detect_vlines(warm, ws | True, hline=wh)
 
     t0 = time.perf_counter()
     frames = [rec.ir_frame(i) for i in range(n)]
@@ -68,9 +82,10 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
 
     cands = []
     for f in frames:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         cands.append(hline_candidates(f))
         t["hline_candidates"] += time.perf_counter() - t0
+        cpu["hline_candidates"] += time.thread_time() - c0
 
     acc = {k: [] for k in ("h_found", "h_found_mask", "h_found_none", "h_true")}
     vf, vt, vt_in, vt_flat = ([], [], []), ([], [], []), ([], [], []), ([], [], [])
@@ -83,19 +98,22 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         if not live and len(nb) < 2:
             nb = [j for j in (i - 1, i + 1, i + 2, i - 2) if 0 <= j < n][:2]
         resp, mask = cands[i][1], cands[i][0]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         h = locate_hline(resp, mask, prev_response=cands[nb[0]][1] if nb else None,
                          next_response=cands[nb[1]][1] if len(nb) > 1 else None)
         t["hline_locate"] += time.perf_counter() - t0
+        cpu["hline_locate"] += time.thread_time() - c0
         h_mask = locate_hline(resp, mask, *[cands[j][0] for j in nb])
         h_none = locate_hline(resp, mask)
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         s = ir_silhouette(frames[i], bg, hline=h)
         t["silhouette"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
+        cpu["silhouette"] += time.thread_time() - c0
+        t0, c0 = time.perf_counter(), time.thread_time()
         v = detect_vlines(frames[i], s, hline=h)
         t["vlines"] += time.perf_counter() - t0
+        cpu["vlines"] += time.thread_time() - c0
         n_seg += v.n_segments
 
         if betas is None or vp is None:
@@ -140,6 +158,8 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
     out["ms_per_frame"]["features_total"] = round(sum(
         out["ms_per_frame"][k] for k in ("hline_candidates", "hline_locate", "silhouette",
                                          "vlines")), 2)
+    out["cpu_ms_per_frame"] = {k: round(1e3 * v / n, 2) for k, v in cpu.items()}
+    out["cpu_ms_per_frame"]["features_total"] = round(1e3 * sum(cpu.values()) / n, 2)
     if acc["h_true"]:
         T = np.concatenate(acc["h_true"])
         for key, name in (("h_found", "hline"), ("h_found_mask", "hline_mask_xor"),
@@ -172,29 +192,47 @@ def main(argv=None) -> int:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sx", type=float, default=None,
+                    help="stripe light baseline Sx in metres (negative: light on the left)")
+    ap.add_argument("--waveform", default="triangle", choices=["triangle", "sawtooth"],
+                    help="laser sweep waveform")
     ap.add_argument("--live", action="store_true",
                     help="clean the H-line with the two previous frames (causal) instead of the "
                          "previous and the next")
     ap.add_argument("--keep", type=Path, help="where to keep the simulated recording")
+    ap.add_argument("--cv-threads", type=int, default=1,
+                    help="OpenCV threads (default 1: the CPU time then counts all the work)")
     a = ap.parse_args(argv)
+    cv2.setNumThreads(a.cv_threads)
 
     if a.rec is not None:
         res = run(a.rec, live=a.live)
     else:
+        import dataclasses
+
         from irdepth.rig import default_rig
+        from irdepth.sim.render import SimParams
         from irdepth.sim.simulate import simulate
+
+        rig = default_rig(a.width, a.height)
+        if a.sx is not None:
+            rig = rig.replace(stripe_light=dataclasses.replace(rig.stripe_light,
+                                                               position_m=(a.sx, 0.0, 0.0)))
+        params = dataclasses.replace(SimParams(), waveform=a.waveform)
 
         with tempfile.TemporaryDirectory() as tmp:
             path = a.keep or Path(tmp) / "rec"
             t0 = time.perf_counter()
-            simulate(path, scene=a.scene, n_frames=a.frames, rig=default_rig(a.width, a.height),
+            simulate(path, scene=a.scene, n_frames=a.frames, rig=rig, params=params,
                      seed=a.seed, overwrite=True)
             print(f"simulated {a.scene} {a.width}×{a.height}, {a.frames} frames in "
                   f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)
             res = run(path, live=a.live)
             res["scene"] = a.scene
 
-    print("ms per frame: " + "  ".join(f"{k} {v}" for k, v in res["ms_per_frame"].items()))
+    print("ms per frame (wall): " + "  ".join(f"{k} {v}" for k, v in res["ms_per_frame"].items()))
+    print("ms per frame (CPU):  " + "  ".join(f"{k} {v}"
+                                              for k, v in res["cpu_ms_per_frame"].items()))
     hk = ("recall", "false_fraction", "median_error_px", "n_true", "n_found")
     for name in ("hline", "hline_mask_xor", "hline_no_xor"):
         if name in res:

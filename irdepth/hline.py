@@ -1,50 +1,63 @@
 """H-line detection: where the swept laser line lies in one IR frame (paper Section III.A).
 
 The laser band is a bright horizontal bar about ``height_px`` rows tall (exposure time × sweep
-speed). The stage is split so that a streaming pipeline can hold a few frames' candidates:
+speed). The stage is split so that a streaming pipeline can hold a few frames' evidence:
 
-1. :func:`hline_candidates` (per frame) — a matched filter along each column
-   (:func:`hline_response`): the mean of a centre box of the band's height minus the mean of a
-   box above and a box below it, less a quarter of the two sides' difference (so that horizontal
-   steps respond less). Vertical stripes are constant along a column and do not respond: on a
-   lit surface the response is the brightness the laser adds. The response is smoothed along
-   rows (σ = ``smooth_px``; the line is continuous along the row, noise is not — this is what
-   finds the faint line on the floor under grazing light), thinned to its local maxima along the
-   column and thresholded; a candidate also needs the *unsmoothed* response in its own column
-   to be at least ``support`` DN and ``support_ratio`` of the smoothed one: the laser lights dark
-   and bright stripes alike, so along the line the two stay close, while past a line's end,
-   across the dark gaps between books, or on a bar that exists on the bright stripes only (a
-   stripe's end on a limb) they do not.
-2. :func:`locate_hline` — removal of false candidates and the sub-pixel centre per column:
+1. :func:`hline_candidates` (per frame) — the frame's *evidence* for the other frames: the frame
+   on the 8-bit scale and its own two-sided matched-filter response (:func:`hline_response`:
+   the mean of a centre box of the band's height less the means of a box above and a box below
+   it; vertical stripes are constant along a column and do not respond), plus the frame's own
+   candidate mask for when no other frame is at hand (the first frame of a live run).
+2. :func:`locate_hline` — the line of one frame, given two other frames (offline i−1 and i+1,
+   live i−2 and i−1):
 
-   * **XOR with two other frames.** False responses (thin shelves, folds, the oblique stripes on
-     the floor) stay put from frame to frame; the laser moves by fy·Δβ rows per frame (the row of
-     the plane y − My = β·z at depth z is fy·(My/z + β) + cy, whose change with β is fy·Δβ at
-     every depth: ≈ 76 px per frame at 640×480 with the default sweep). The paper XORs the
-     candidate masks; with ``prev_mask``/``next_mask`` this module removes a candidate where
-     *every* given mask has one within ``xor_tol_px``. With ``prev_response``/``next_response``
-     (recommended) it works on responses instead: the static response — the smaller over the
-     two frames of their local maximum — is subtracted and the candidates are found again on
-     the difference. A static bar disappears as with masks, but the laser lying *on* a static
-     bar (a shelf's front) adds its own response and survives, and the static bars no longer
-     pull the line's centre. Measured on the simulator (``bench/bench_features.py``, walk scene,
-     640×480): false found columns 14 % without the step, 7.3 % with the mask XOR, 4.9 % with
-     the response XOR.
-   * **Turnarounds.** At the sweep's turnarounds the line stands nearly still between two
-     frames; a literal XOR with that neighbour would erase it. Requiring *both* other frames to
-     show the candidate (offline: the previous and the next frame; live, causally: the two
-     previous frames, i−1 and i−2) keeps it: of three consecutive frames of a steady sweep at
-     most two bracket a turnaround, so one of the two others always differs. The rule needs the
-     line to move by more than about 2·``xor_tol_px`` + 1 rows per frame away from turnarounds.
-   * **Short-segment removal.** Candidates are grouped into 8-connected curves (curves up to
-     ``link_gap_px`` columns apart count as one: the gaps between books); curves spanning fewer
-     than ``min_length_px`` columns are dropped.
-   * **One row per column.** Where several curves remain in a column, the one spanning the most
-     columns wins (ties: the stronger response).
-   * **Sub-pixel centre.** The centroid of the smoothed response above half its peak, within
-     half a band height of the peak (a band's response is symmetric about its centre). Where an
-     occluding edge cuts the band (the top edge of a board), only part of it is seen and the
-     centre is biased towards the visible part, by up to half the cut.
+   * **What stays put goes, on images.** The laser only adds light. Where the scene is static,
+     each frame is the scene plus its own band, so the per-pixel *minimum* of the two other
+     frames is the scene itself (their bands lie elsewhere: the laser moves by fy·Δβ rows per
+     frame at every depth, ≈ 76 px at 640×480) and the *residual* — this frame less that
+     minimum — holds this frame's band alone, on a zero background. This replaces the paper's
+     XOR of candidate masks (kept as an option: ``prev_mask``/``next_mask``): a static bar,
+     a shelf's front, the floor's oblique stripes vanish, and the band that lands *on* such
+     structure keeps its full contrast — also where the structure's own response is strongly
+     negative (a dark gap under a bright shelf front), which the former subtraction of
+     (clipped) responses lost. **Turnarounds**: at most one of the two other frames can hold
+     this frame's band (of three consecutive frames of a sweep at most two bracket a
+     turnaround), and the minimum takes the other.
+   * **Candidates.** The residual's matched-filter response (``residual_asymmetry`` 0.5:
+     steps, which motion leaves, respond little), smoothed along rows (σ = ``smooth_px``: the
+     line is continuous along the row — this finds the faint line on the floor under grazing
+     light), its local maxima along the column above ``threshold`` with *support* in their own
+     column (the laser lights dark and bright stripes alike, so the unsmoothed response stays
+     near the smoothed one; past a line's end, in dark gaps, on a bar that exists on bright
+     stripes only, it does not).
+   * **Motion.** Where the two other frames differ (the subject moves), the residual also holds
+     whatever moved; there a candidate must also be a band in this frame alone (its own
+     two-sided response at least ``own_ratio`` of the residual's).
+   * **Shape.** The bright run of the residual around a candidate must be about a band tall:
+     a run taller than ``max_width`` band heights is a blob (a hand that only this frame shows
+     there); one narrower than ``min_width`` at half maximum is a band cut by an occluding edge
+     or a shadow — refused, its centre is unknown — unless at a low level (``low_level`` of the
+     peak) it is a whole band whose brightness steps inside it (where the wall meets the floor):
+     that one's centre is the middle of its low-level run.
+   * **Curves and one row per column.** Candidates are linked along the columns into curves
+     (across ``link_gap_px`` columns, and ``bridge_gap_px`` on the same row: the dark gaps
+     between books); then the choice of one row per column is a shortest path (Viterbi) over
+     the columns: the path gathers the curves' smoothed response, pays ``enter_cost`` to enter
+     or leave a curve and ``jump_cost`` to switch curves. A line is one smooth curve per surface;
+     a short isolated piece (motion, a stripe's end) must gather more than twice
+     ``enter_cost``, and a strong short piece does not break into a long line for nothing.
+     Columns that a chosen curve bridges take its row where the band is still there, weaker
+     (hysteresis).
+   * **Sub-pixel centre.** The centroid of the row-smoothed residual above half its peak within
+     half a band height (a complete band is symmetric about its centre).
+
+   The hot loops (the box filters, the row smoothing, the peaks, the band runs, the curves and
+   the path) are compiled with numba; ``bench/bench_features.py`` measures the stage.
+
+Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480, offline): recall
+within 1 px / false found columns 0.955 / 1.7 % (walk), 0.973 / 0.5 % (objects), 0.983 / 0.24 %
+(planes). What is left: bands split over two surfaces a few rows apart (a bookshelf's front and
+the books behind it) and bands cut at occluding edges (refused), the moving subject's outline.
 
 Frames are normalised to float32 on an 8-bit scale (uint8 as is, uint16 × 255/65535, float
 taken as already on that scale), so thresholds are in 8-bit digital numbers (DN) whatever the
@@ -56,6 +69,7 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
 
 from irdepth.errors import InputError
@@ -75,7 +89,10 @@ SUPPORT = 2.0
 SUPPORT_RATIO = 0.5
 """Default least ratio of unsmoothed to smoothed response in a candidate's own column."""
 ASYMMETRY = 0.25
-"""Default weight of the side boxes' difference in the matched filter."""
+"""Default weight of the side boxes' difference in the matched filter (:func:`hline_response`)."""
+OWN_ASYMMETRY = 1.0
+"""Default weight of the side boxes' difference in a frame's own response
+(:func:`hline_candidates`): the band must be brighter than both sides."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -154,17 +171,6 @@ def _check_positive(name: str, value: float, *, minimum: float = 0.0) -> float:
 # Matched filter
 # ----------------------------------------------------------------------------------------------
 
-def _box_kernel(lo: float, hi: float, half: int) -> np.ndarray:
-    """Column kernel of rows −half..half averaging the continuous interval [lo, hi] (rows).
-
-    Row k covers [k − ½, k + ½]; its weight is its overlap with [lo, hi], normalised to sum 1,
-    so a fractional box height (7.5 px) is honoured exactly.
-    """
-    k = np.arange(-half, half + 1, dtype=np.float64)
-    w = np.clip(np.minimum(k + 0.5, hi) - np.maximum(k - 0.5, lo), 0.0, None)
-    return (w / w.sum()).astype(np.float32).reshape(-1, 1)
-
-
 def hline_response(frame, *, height_px: float = HEIGHT_PX, side_px: float | None = None,
                    gap_px: float = 1.0, asymmetry: float = ASYMMETRY) -> np.ndarray:
     """The matched filter's response to a bright horizontal bar of the band's height.
@@ -201,57 +207,175 @@ def hline_response(frame, *, height_px: float = HEIGHT_PX, side_px: float | None
     s = _check_positive("side_px", side_px if side_px is not None else 0.5 * h, minimum=0.0)
     g = _check_nonnegative("gap_px", gap_px)
     k = _check_nonnegative("asymmetry", asymmetry)
-    half = int(math.ceil(0.5 * h + g + s))
-    centre = _box_kernel(-0.5 * h, 0.5 * h, half)
-    above = _box_kernel(-0.5 * h - g - s, -0.5 * h - g, half)
-    below = above[::-1].copy()
-    border = cv2.BORDER_REFLECT
-    c = cv2.filter2D(img, cv2.CV_32F, centre, borderType=border)
-    a = cv2.filter2D(img, cv2.CV_32F, above, borderType=border)
-    b = cv2.filter2D(img, cv2.CV_32F, below, borderType=border)
-    return c - 0.5 * (a + b) - (0.5 * k) * np.abs(a - b)
+    return _band_kernel(img, h, s, g, k, k)[0]
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _band_kernel(img, h, s, g, k, k2):
+    """``centre − (above + below)/2 − k·|above − below|/2`` of fractional box means per column,
+    for two weights ``k`` and ``k2`` at once (two (H, W) float32 arrays).
+
+    Row q covers [q − ½, q + ½]; a box over the continuous interval [lo, hi] (rows, relative to
+    the output row) weighs each row by its overlap, so that a band 7.5 rows tall is matched
+    exactly. Box sums come from prefix sums along the columns of the frame extended by
+    reflection at the top and bottom (OpenCV's BORDER_REFLECT, ``fedcba|abcdef|fedcba``);
+    where one side box reaches past the frame, the other side box stands for both.
+    """
+    H, W = img.shape
+    p = int(math.ceil(0.5 * h + g + s)) + 2
+    P = np.zeros((H + 2 * p + 1, W), np.float32)
+    for t in range(H + 2 * p):
+        q = (t - p) % (2 * H)
+        if q >= H:
+            q = 2 * H - 1 - q
+        for j in range(W):
+            P[t + 1, j] = P[t, j] + img[q, j]
+    # F(x), the sum of the rows up to x, is P[u] + f·(P[u + 1] − P[u]) with u = ⌊x + ½⌋ (+ p).
+    lo0, hi0 = -0.5 * h, 0.5 * h
+    lo1, hi1 = -0.5 * h - g - s, -0.5 * h - g
+    lo2, hi2 = 0.5 * h + g, 0.5 * h + g + s
+    u0 = int(math.floor(lo0 + 0.5))
+    f0 = lo0 + 0.5 - u0
+    v0 = int(math.floor(hi0 + 0.5))
+    e0 = hi0 + 0.5 - v0
+    u1 = int(math.floor(lo1 + 0.5))
+    f1 = lo1 + 0.5 - u1
+    v1 = int(math.floor(hi1 + 0.5))
+    e1 = hi1 + 0.5 - v1
+    u2 = int(math.floor(lo2 + 0.5))
+    f2 = lo2 + 0.5 - u2
+    v2 = int(math.floor(hi2 + 0.5))
+    e2 = hi2 + 0.5 - v2
+    w0 = 1.0 / (hi0 - lo0)
+    w1 = 1.0 / (hi1 - lo1) if hi1 > lo1 else 0.0
+    w2 = 1.0 / (hi2 - lo2) if hi2 > lo2 else 0.0
+    hk = 0.5 * k
+    hk2 = 0.5 * k2
+    out = np.empty((H, W), np.float32)
+    out2 = np.empty((H, W), np.float32)
+    for r in range(H):
+        i = r + p
+        # A side box that reaches past the top or bottom of the frame is not background that
+        # was seen: the other side stands for both (a band at the frame's edge).
+        above_out = r + lo1 < -0.5
+        below_out = r + hi2 > H - 0.5
+        for j in range(W):
+            c = (P[i + v0, j] + e0 * (P[i + v0 + 1, j] - P[i + v0, j])
+                 - P[i + u0, j] - f0 * (P[i + u0 + 1, j] - P[i + u0, j])) * w0
+            a = (P[i + v1, j] + e1 * (P[i + v1 + 1, j] - P[i + v1, j])
+                 - P[i + u1, j] - f1 * (P[i + u1 + 1, j] - P[i + u1, j])) * w1
+            b = (P[i + v2, j] + e2 * (P[i + v2 + 1, j] - P[i + v2, j])
+                 - P[i + u2, j] - f2 * (P[i + u2 + 1, j] - P[i + u2, j])) * w2
+            if below_out and not above_out:
+                b = a
+            elif above_out and not below_out:
+                a = b
+            base = c - 0.5 * (a + b)
+            out[r, j] = base - hk * abs(a - b)
+            out2[r, j] = base - hk2 * abs(a - b)
+    return out, out2
 
 
 def _smooth_rows(r: np.ndarray, sigma_px: float) -> np.ndarray:
-    """Gaussian smoothing along rows only (the line is nearly horizontal)."""
+    """Gaussian smoothing along rows only (the line is nearly horizontal), reflected borders.
+
+    The same as ``cv2.GaussianBlur`` with a (2⌈3σ⌉ + 1) × 1 kernel and BORDER_REFLECT.
+    """
     if sigma_px <= 0:
         return r
-    ksize = (2 * int(math.ceil(3 * sigma_px)) + 1, 1)
-    return cv2.GaussianBlur(r, ksize, sigma_px, sigmaY=0, borderType=cv2.BORDER_REFLECT)
+    k = int(math.ceil(3 * sigma_px))
+    x = np.arange(-k, k + 1, dtype=np.float64)
+    w = np.exp(-0.5 * (x / sigma_px) ** 2)
+    w = (w / w.sum()).astype(np.float32)
+    return _smooth_rows_kernel(np.ascontiguousarray(r, np.float32), w)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _smooth_rows_kernel(img, w):
+    H, W = img.shape
+    k = (w.shape[0] - 1) // 2
+    out = np.zeros((H, W), np.float32)
+    ext = np.empty(W + 2 * k, np.float32)
+    for r in range(H):
+        for j in range(W):
+            ext[j + k] = img[r, j]
+        for j in range(k):  # reflected: cba|abc…
+            ext[k - 1 - j] = img[r, min(j, W - 1)]
+            ext[W + k + j] = img[r, max(W - 1 - j, 0)]
+        o = out[r]
+        for t in range(2 * k + 1):
+            wt = w[t]
+            for j in range(W):
+                o[j] += wt * ext[j + t]
+    return out
 
 
 def _candidates(raw: np.ndarray, threshold: float, smooth_px: float, support: float,
                 support_ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """(candidate mask, row-smoothed response) of a raw response; see :func:`hline_candidates`."""
     r = _smooth_rows(raw, _check_nonnegative("smooth_px", smooth_px))
-    # Non-maximum suppression along the column: one candidate per bar.
-    peak = np.zeros(r.shape, bool)
-    peak[1:-1] = (r[1:-1] >= r[:-2]) & (r[1:-1] > r[2:])
-    mask = peak & (r > float(threshold))
-    # Support in the column itself (best raw response within a row): the laser adds light on
-    # dark and bright stripes alike, so its unsmoothed response stays up all along the line;
-    # the smoothing's spill past a line's end or into a dark gap does not, nor does a bar that
-    # exists on bright stripes only (a stripe's end on a limb).
-    sup = raw.copy()
-    sup[1:] = np.maximum(sup[1:], raw[:-1])
-    sup[:-1] = np.maximum(sup[:-1], raw[1:])
-    mask &= (sup > float(support)) & (sup > float(support_ratio) * r)
+    mask = _peaks_kernel(r, raw, np.float32(threshold), np.float32(support),
+                         np.float32(support_ratio))
     return mask, r
 
+
+@numba.njit(cache=True, nogil=True)
+def _peaks_kernel(r, raw, threshold, support, ratio):
+    """Local maxima along the column of ``r`` above ``threshold`` with support in ``raw``.
+
+    Non-maximum suppression along the column: one candidate per bar. Support in the column
+    itself (the best raw response within a row): the laser adds light on dark and bright
+    stripes alike, so its unsmoothed response stays up all along the line; the smoothing's
+    spill past a line's end or into a dark gap does not, nor does a bar that exists on bright
+    stripes only (a stripe's end on a limb).
+    """
+    H, W = r.shape
+    mask = np.zeros((H, W), np.bool_)
+    for i in range(1, H - 1):
+        for j in range(W):
+            v = r[i, j]
+            if v > threshold and v >= r[i - 1, j] and v > r[i + 1, j]:
+                sup = max(raw[i - 1, j], raw[i, j], raw[i + 1, j])
+                if sup > support and sup > ratio * v:
+                    mask[i, j] = True
+    return mask
+
+
+
+@numba.njit(cache=True, nogil=True)
+def _peak_list(r, raw, threshold, support, ratio):
+    """The candidates of :func:`_peaks_kernel` as (rows, cols), in row-major order."""
+    m = _peaks_kernel(r, raw, threshold, support, ratio)
+    H, W = m.shape
+    n = 0
+    for i in range(H):
+        for j in range(W):
+            if m[i, j]:
+                n += 1
+    rows = np.empty(n, np.int64)
+    cols = np.empty(n, np.int64)
+    n = 0
+    for i in range(H):
+        for j in range(W):
+            if m[i, j]:
+                rows[n] = i
+                cols[n] = j
+                n += 1
+    return rows, cols
 
 def hline_candidates(frame, *, height_px: float = HEIGHT_PX, threshold: float = THRESHOLD,
                      smooth_px: float = SMOOTH_PX, support: float = SUPPORT,
                      support_ratio: float = SUPPORT_RATIO, asymmetry: float = ASYMMETRY,
                      side_px: float | None = None, gap_px: float = 1.0
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Candidate H-line pixels of one frame, and the raw matched-filter response.
+    """Candidate H-line pixels of one frame on its own, and the frame's laser evidence.
 
     Parameters
     ----------
     frame : ndarray (H, W), uint8, uint16 or float
         One IR frame (see :func:`to_float_frame`).
     height_px, side_px, gap_px, asymmetry : keyword-only
-        The matched filter (see :func:`hline_response`).
+        The matched filter of the mask (see :func:`hline_response`).
     threshold : float, keyword-only
         Least row-smoothed response of a candidate, 8-bit DN of added brightness (default 5:
         about six times the noise of the smoothed response at the simulator's noise; the line
@@ -259,8 +383,7 @@ def hline_candidates(frame, *, height_px: float = HEIGHT_PX, threshold: float = 
         with 6–12).
     smooth_px : float, keyword-only
         Standard deviation of the Gaussian that smooths the response along rows before the
-        threshold and the centre, pixels (default 3): the line is continuous along the row,
-        noise and clutter are not.
+        threshold, pixels (default 3): the line is continuous along the row, noise is not.
     support : float, keyword-only
         Least unsmoothed response in the candidate's own column (within one row), DN (default 2).
     support_ratio : float, keyword-only
@@ -269,10 +392,15 @@ def hline_candidates(frame, *, height_px: float = HEIGHT_PX, threshold: float = 
     Returns
     -------
     mask : ndarray (H, W) bool
-        Local maxima along the column of the row-smoothed response above ``threshold``, with
-        support in their own column: at most one pixel per bar and column.
-    response : ndarray (H, W) float32
-        The raw response (:func:`hline_response`); :func:`locate_hline` takes it.
+        Local maxima along the column of the frame's own row-smoothed matched-filter response
+        above ``threshold``, with support in their own column. :func:`locate_hline` uses it only
+        when no other frame is given (the first frame of a live run) or with the mask XOR.
+    response : ndarray (2, H, W) float32
+        The frame's laser evidence that :func:`locate_hline` takes, for this frame and as one
+        of the two other frames of a neighbour: ``[0]`` the frame itself on the 8-bit scale
+        (the removal of what stays put works on images, where the laser only ever adds light;
+        see the module notes), ``[1]`` the frame's own two-sided matched-filter response
+        (asymmetry 1: the band brighter than both sides), which tells the laser from motion.
 
     Notes
     -----
@@ -281,14 +409,21 @@ def hline_candidates(frame, *, height_px: float = HEIGHT_PX, threshold: float = 
     edge): the laser adds light on dark and bright stripes alike, so its unsmoothed response
     stays near the smoothed one all along the line.
     """
-    raw = hline_response(frame, height_px=height_px, side_px=side_px, gap_px=gap_px,
-                         asymmetry=asymmetry)
+    img = to_float_frame(frame)
+    h = _check_positive("height_px", height_px, minimum=0.5)
+    s = _check_positive("side_px", side_px if side_px is not None else 0.5 * h, minimum=0.0)
+    g = _check_nonnegative("gap_px", gap_px)
+    k = _check_nonnegative("asymmetry", asymmetry)
+    raw, own = _band_kernel(img, h, s, g, k, OWN_ASYMMETRY)
     mask, _ = _candidates(raw, threshold, smooth_px, support, support_ratio)
-    return mask, raw
+    evidence = np.empty((2,) + img.shape, np.float32)
+    evidence[0] = img
+    evidence[1] = own
+    return mask, evidence
 
 
 # ----------------------------------------------------------------------------------------------
-# False-response removal and the line's centre
+# False-response removal
 # ----------------------------------------------------------------------------------------------
 
 def _dilate(mask: np.ndarray, tol_px: int) -> np.ndarray:
@@ -319,74 +454,421 @@ def xor_filter(mask: np.ndarray, others: list[np.ndarray], *, tol_px: int = 1) -
     return mask & ~still
 
 
-def static_response(responses: list[np.ndarray], *, tol_px: int = 1) -> np.ndarray:
-    """The response that stays put: the least over the other frames of their local maximum.
+def static_response(images: list[np.ndarray]) -> np.ndarray:
+    """What stays put in two other frames: their per-pixel minimum.
+
+    The laser only adds light, so where the scene is static each frame is the scene plus its
+    own band; in the minimum of two frames whose bands lie apart, each band is replaced by the
+    other frame's view of the scene there, which is the scene itself.
 
     Parameters
     ----------
-    responses : list of ndarray (H, W) float32
-        Raw responses of the other frames (see :func:`locate_hline`).
-    tol_px : int, keyword-only
-        Half-size of the square neighbourhood of the local maximum (default 1).
+    images : list of ndarray (H, W) float32
+        The other frames' laser evidence (:func:`hline_candidates`), one or two.
 
     Returns
     -------
-    ndarray (H, W) float32, >= 0
+    ndarray (H, W) float32
     """
-    k = np.ones((2 * tol_px + 1, 2 * tol_px + 1), np.uint8)
-    static = None
-    for o in responses:
-        d = cv2.dilate(o, k) if tol_px > 0 else o
-        static = d if static is None else np.minimum(static, d)
-    return np.clip(static, 0.0, None)
+    if len(images) == 1:
+        return images[0]
+    return np.minimum(images[0], images[1])
 
+
+# ----------------------------------------------------------------------------------------------
+# Curves and the choice of one row per column (compiled)
+# ----------------------------------------------------------------------------------------------
+
+@numba.njit(cache=True)
+def _link_curves(cols, rows, W, max_gap, step_px, max_slope, bridge_gap, bridge_px):
+    """Curve id of every candidate (candidates sorted by column, then row).
+
+    A candidate of column c continues a curve whose last candidate lies in a column
+    c − 1 − max_gap … c − 1, within ``step_px`` rows (plus half a row per skipped column) of the
+    curve's predicted row (its last row moved on by its slope) or of its last row; claims are
+    settled nearest first, one candidate per curve and column.
+    """
+    n = cols.shape[0]
+    cid = np.full(n, -1, np.int64)
+    last = np.empty(n, np.int64)
+    slope = np.zeros(n, np.float64)
+    length = np.zeros(n, np.int64)
+    open_ids = np.empty(n, np.int64)
+    n_open = 0
+    n_cur = 0
+    a = 0
+    while a < n:
+        c = cols[a]
+        b = a
+        while b < n and cols[b] == c:
+            b += 1
+        # Close the curves that can no longer continue.
+        k = 0
+        for q in range(n_open):
+            s = open_ids[q]
+            if cols[last[s]] >= c - 1 - max(max_gap, bridge_gap):
+                open_ids[k] = s
+                k += 1
+        n_open = k
+        cap = (b - a) * max(n_open, 1)
+        pd = np.empty(cap, np.float64)
+        pi = np.empty(cap, np.int64)
+        ps = np.empty(cap, np.int64)
+        m = 0
+        for i in range(a, b):
+            for q in range(n_open):
+                s = open_ids[q]
+                j = last[s]
+                dc = c - cols[j]
+                tol = step_px + 0.5 * (dc - 1)
+                d = min(abs(rows[i] - (rows[j] + slope[s] * dc)), abs(rows[i] - rows[j]))
+                if dc - 1 > max_gap:
+                    # A longer gap only on the curve's own row (collinear: dark gaps between books)
+                    tol = bridge_px
+                    d = abs(rows[i] - rows[j])
+                if d <= tol:
+                    pd[m] = d
+                    pi[m] = i
+                    ps[m] = s
+                    m += 1
+        order = np.argsort(pd[:m])
+        claimed = np.zeros(n_cur + (b - a), np.bool_)
+        for q in range(m):
+            t = order[q]
+            i = pi[t]
+            s = ps[t]
+            if cid[i] >= 0 or claimed[s]:
+                continue
+            j = last[s]
+            step = (rows[i] - rows[j]) / (cols[i] - cols[j])
+            if length[s] > 1:
+                step = 0.7 * slope[s] + 0.3 * step
+            slope[s] = min(max(step, -max_slope), max_slope)
+            cid[i] = s
+            last[s] = i
+            length[s] += 1
+            claimed[s] = True
+        for i in range(a, b):
+            if cid[i] < 0:
+                cid[i] = n_cur
+                last[n_cur] = i
+                slope[n_cur] = 0.0
+                length[n_cur] = 1
+                open_ids[n_open] = n_cur
+                n_open += 1
+                n_cur += 1
+        a = b
+    return cid, n_cur
+
+
+@numba.njit(cache=True)
+def _choose_path(cols, cid, score, first, last, W, enter_cost, jump_cost):
+    """One candidate (or none) per column: the path of greatest evidence (Viterbi).
+
+    States per column: "no line", or one of the curves spanning the column (a curve's gap
+    columns have no candidate and score 0). Moving on along a curve is free; switching to
+    another curve costs ``jump_cost``; entering a curve from "no line" or leaving it costs
+    ``enter_cost``, except at the image's left and right borders (the curve may go on outside
+    the frame). Returns the chosen candidate index per column (−1: none).
+    """
+    n_c = first.shape[0]
+    span = last - first + 1
+    base = np.zeros(n_c + 1, np.int64)
+    for p in range(n_c):
+        base[p + 1] = base[p] + span[p]
+    cand_at = np.full(base[n_c], -1, np.int64)
+    for i in range(cols.shape[0]):
+        p = cid[i]
+        if p >= 0:
+            cand_at[base[p] + cols[i] - first[p]] = i
+    back = np.full(base[n_c], -2, np.int64)   # previous state: -1 none, p curve
+    back_none = np.full(W, -1, np.int64)
+    val = np.full(n_c, -1e30)
+    # Curves active in each column, in a flat list ordered by column.
+    starts = np.zeros(W + 1, np.int64)
+    for p in range(n_c):
+        for c in range(first[p], last[p] + 1):
+            starts[c + 1] += 1
+    for c in range(W):
+        starts[c + 1] += starts[c]
+    fill = starts[:-1].copy()
+    active = np.empty(starts[W], np.int64)
+    for p in range(n_c):
+        for c in range(first[p], last[p] + 1):
+            active[fill[c]] = p
+            fill[c] += 1
+    v_none = 0.0
+    new_val = np.full(n_c, -1e30)
+    for c in range(W):
+        # Best and second-best curve value of the previous column.
+        b1 = -1e30
+        b1p = -1
+        b2 = -1e30
+        b2p = -1
+        if c > 0:
+            for q in range(starts[c - 1], starts[c]):
+                p = active[q]
+                if val[p] > b1:
+                    b2, b2p = b1, b1p
+                    b1, b1p = val[p], p
+                elif val[p] > b2:
+                    b2, b2p = val[p], p
+        nn = v_none
+        back_none[c] = -1
+        if b1p >= 0 and b1 - enter_cost > nn:
+            nn = b1 - enter_cost
+            back_none[c] = b1p
+        for q in range(starts[c], starts[c + 1]):
+            p = active[q]
+            k = base[p] + c - first[p]
+            i = cand_at[k]
+            r = score[i] if i >= 0 else 0.0
+            best = v_none - (0.0 if c == 0 else enter_cost)
+            bk = -1
+            if c > first[p] and val[p] > best:
+                best = val[p]
+                bk = p
+            other, other_p = (b2, b2p) if b1p == p else (b1, b1p)
+            if other_p >= 0 and other - jump_cost > best:
+                best = other - jump_cost
+                bk = other_p
+            new_val[p] = best + r
+            back[k] = bk
+        # Curves that ended in the previous column are no longer reachable.
+        if c > 0:
+            for q in range(starts[c - 1], starts[c]):
+                p = active[q]
+                if last[p] == c - 1:
+                    val[p] = -1e30
+        for q in range(starts[c], starts[c + 1]):
+            p = active[q]
+            val[p] = new_val[p]
+        v_none = nn
+    # Leaving at the right border is free.
+    best = v_none
+    state = -1
+    for q in range(starts[W - 1], starts[W]):
+        p = active[q]
+        if val[p] > best:
+            best = val[p]
+            state = p
+    chosen = np.full(W, -1, np.int64)
+    curve = np.full(W, -1, np.int64)
+    for c in range(W - 1, -1, -1):
+        if state >= 0:
+            k = base[state] + c - first[state]
+            chosen[c] = cand_at[k]
+            curve[c] = state
+            state = back[k]
+        else:
+            state = back_none[c]
+    return chosen, curve
+
+
+# ----------------------------------------------------------------------------------------------
+# Band shape and centre
+# ----------------------------------------------------------------------------------------------
+
+@numba.njit(cache=True, nogil=True)
+def _band_run(res, rows, cols, h, level, floor_dn):
+    """The bright run around each candidate: its top and bottom ends, rows.
+
+    ``res`` is the (row-smoothed) residual, where a band is a plateau on a zero background. The
+    peak is the largest value within ±h/2 rows of the candidate row; the run is followed up and
+    down to the first rows below ``max(level × peak, floor_dn)`` (level 0.5: the full width at
+    half maximum), at most 2h rows away, linearly interpolated; the frame's border ends a run.
+    NaN where the run does not end within reach. Returns (top, bottom), (N,) float64 each.
+    """
+    H = res.shape[0]
+    k = int(math.ceil(0.5 * h))
+    reach = int(math.ceil(2.0 * h))
+    n = rows.shape[0]
+    top = np.empty(n, np.float64)
+    bot = np.empty(n, np.float64)
+    for q in range(n):
+        r0 = rows[q]
+        c = cols[q]
+        pk = r0
+        for t in range(max(r0 - k, 0), min(r0 + k, H - 1) + 1):
+            if res[t, c] > res[pk, c]:
+                pk = t
+        half = max(level * res[pk, c], floor_dn)
+        for side in range(2):
+            sign = -1 if side == 0 else 1
+            end = np.nan
+            for step in range(1, reach + 1):
+                t = pk + sign * step
+                if t < 0 or t >= H:
+                    end = t - sign  # the frame's border ends the run
+                    break
+                v0 = res[t, c]
+                if v0 < half:
+                    v1 = res[t - sign, c]
+                    frac = (v1 - half) / max(v1 - v0, 1e-6)
+                    end = (t - sign) + sign * min(max(frac, 0.0), 1.0)
+                    break
+            if side == 0:
+                top[q] = end
+            else:
+                bot[q] = end
+    return top, bot
+
+
+def _centroid(prof_img: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: float) -> np.ndarray:
+    """Centroid of ``prof_img`` above half its value at ``rows``, within ±h/2 rows of ``rows``."""
+    H = prof_img.shape[0]
+    k = int(math.ceil(0.5 * h))
+    offs = np.arange(-k, k + 1)
+    rr = rows[None, :] + offs[:, None]  # (2k+1, C)
+    inside = (rr >= 0) & (rr < H)
+    prof = prof_img[np.clip(rr, 0, H - 1), cols[None, :]]
+    peak = prof_img[rows, cols]
+    w = np.where(inside, np.clip(prof - 0.5 * peak[None, :], 0.0, None), 0.0)
+    wsum = w.sum(axis=0)
+    return rows + (w * offs[:, None]).sum(axis=0) / np.maximum(wsum, 1e-12)
+
+
+def _evidence(x, name: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """(frame, own response or None) of a laser evidence array (:func:`hline_candidates`).
+
+    A (2, H, W) array is the evidence; an (H, W) array is taken as the frame alone.
+    """
+    a = np.asarray(x, dtype=np.float32)
+    if a.ndim == 3 and a.shape[0] == 2:
+        img, own = a[0], a[1]
+    elif a.ndim == 2:
+        img, own = a, None
+    else:
+        raise InputError(f"{name}: expected the (2, H, W) evidence of hline_candidates or an "
+                         f"(H, W) frame, got shape {a.shape}")
+    # The sum is finite when every value is (and is cheap); on the 8-bit scale it cannot
+    # overflow.
+    if not math.isfinite(float(a.sum())):
+        raise InputError(f"{name}: contains NaN or infinite values")
+    return img, own
+
+
+def _own_support(own: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The frame's own two-sided response at candidates: smoothed along the row (σ = 1 px,
+    as the residual's is), the best of the candidate's row and the rows above and below."""
+    H, W = own.shape
+    dc = np.arange(-3, 4)
+    w = np.exp(-0.5 * dc.astype(np.float64) ** 2)
+    w /= w.sum()
+    rr = np.clip(rows[:, None, None] + np.arange(-1, 2)[None, :, None], 0, H - 1)  # (M, 3, 1)
+    ci = np.clip(cols[:, None, None] + dc[None, None, :], 0, W - 1)              # (M, 1, 7)
+    return (own[rr, ci] * w).sum(axis=2).max(axis=1)
+
+
+# ----------------------------------------------------------------------------------------------
+# The H-line of one frame
+# ----------------------------------------------------------------------------------------------
 
 def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_response=None,
                  next_response=None, threshold: float = THRESHOLD, smooth_px: float = SMOOTH_PX,
                  support: float = SUPPORT, support_ratio: float = SUPPORT_RATIO,
-                 min_length_px: int = 10, link_gap_px: int = 2, xor_tol_px: int = 1,
-                 height_px: float = HEIGHT_PX) -> HLine:
-    """The H-line of one frame from its candidates, cleaned with two other frames.
+                 residual_asymmetry: float = 0.5, min_width: float = 0.5, max_width: float = 1.6,
+                 motion_dn: float = 6.0, motion_grow_px: int = 9, own_ratio: float = 0.5,
+                 saturation_dn: float | None = 255.0, low_level: float = 0.15,
+                 low_width: float = 0.8, min_length_px: int = 3, link_gap_px: int = 2,
+                 bridge_gap_px: int = 6,
+                 enter_cost: float = 150.0, jump_cost: float = 150.0,
+                 gap_threshold: float | None = None, centre_smooth_px: float = 2.0,
+                 xor_tol_px: int = 1, height_px: float = HEIGHT_PX) -> HLine:
+    """The H-line of one frame, cleaned with two other frames.
 
     Parameters
     ----------
-    response, mask : ndarray (H, W)
-        The outputs of :func:`hline_candidates` for this frame (``mask`` is not used when
-        responses of other frames are given: the candidates are then found again).
+    response : ndarray (2, H, W) or (H, W) float32
+        This frame's evidence (:func:`hline_candidates`); an (H, W) array is taken as the frame
+        alone (its own response is then computed where needed).
+    mask : ndarray (H, W) bool
+        This frame's own candidates (:func:`hline_candidates`); used only without other
+        frames' responses.
     prev_mask, next_mask : ndarray (H, W) bool, optional
-        Candidate masks of two other frames (offline: the previous and the next frame; live:
-        the two previous frames). A candidate is removed where every given mask has one within
-        ``xor_tol_px`` (the XOR step). Not used when responses are given. Neither masks nor
-        responses: no XOR step (the first frame of a live run).
-    prev_response, next_response : ndarray (H, W) float32, optional, keyword-only
-        Raw responses of the same two frames. When given, the XOR works on responses: what
-        stays put (:func:`static_response`) is subtracted from this frame's response and the
-        candidates are found again on the difference, with the same thresholds. A static bar
-        then disappears as with the mask XOR, but the laser *on* a static bar (a shelf) adds
-        its own response and stays; this is the recommended form.
+        Candidate masks of two other frames, for the paper's mask XOR (a candidate is removed
+        where every given mask has one within ``xor_tol_px``); used only without responses.
+    prev_response, next_response : ndarray (2, H, W) or (H, W) float32, optional, keyword-only
+        The laser evidence (:func:`hline_candidates`) of two other frames — offline the previous
+        and the next frame, live the two previous ones (i−1, i−2). With them (recommended), the
+        line is found on the residual: this frame less the per-pixel minimum of the two
+        (:func:`static_response`). Neither masks nor responses: the frame's own candidates.
     threshold, smooth_px, support, support_ratio : keyword-only
-        As in :func:`hline_candidates` (the same defaults).
+        As in :func:`hline_candidates` (the same defaults), applied to the residual's response.
+    residual_asymmetry : float, keyword-only
+        ``asymmetry`` of the matched filter on the residual (default 0.5; 1 = the band must be
+        brighter than *both* sides by the threshold). Static structure is gone from the
+        residual, so a two-sided test costs little there and refuses the steps that motion
+        leaves; fully two-sided (1) loses the band where it is cut into pieces a few rows apart
+        (a shelf's front and the books behind it).
+    min_width, max_width : float, keyword-only
+        Least and greatest height of the bright run of the residual around a candidate (full
+        width at half maximum; a run going on past 2 band heights counts as too tall), in band
+        heights (defaults 0.5 and 1.6). A band is about
+        ``height_px`` tall, somewhat more or less on a surface slanted along the column; a band
+        that an occluding edge or a shadow cuts to less than half is refused, since its centre
+        is then more than a quarter of a band off and the visible part may not even hold the
+        crossing (the top of a bookshelf); a part of a moving subject that only this frame
+        shows (a hand at the end of its swing) is a blob, too tall.
+    motion_dn : float, keyword-only
+        Where the two other frames differ by more than this (8-bit DN, 5×5 mean of the absolute
+        difference), the scene moves (default 6, about five times the noise of that mean).
+    motion_grow_px : int, keyword-only
+        The moving part is dilated by a square of this size (default 9: more than half the
+        stripe period, so that the flat parts of a moving stripe count too; 1 = none).
+    own_ratio : float, keyword-only
+        In the moving part a candidate also needs the frame's own two-sided response (the band
+        seen in this frame alone, within a row) to be at least this share of the residual's
+        (default 0.5): there the residual also holds whatever moved, but only the laser is a
+        bright bar in the frame itself.
+    low_level, low_width : float, keyword-only
+        A candidate narrower than ``min_width`` at half maximum is still a band if its run above
+        ``low_level`` of the peak (at least ``support`` DN) is ``low_width`` to ``max_width``
+        band heights tall (defaults 0.15 and 0.8): a whole band whose brightness steps inside
+        it, where a bright wall meets a dim floor under grazing light; its centre is the middle
+        of that run (the centroid would lean to the bright part). A band cut by an edge has
+        nothing beyond the cut, so its low-level run is as narrow as its half-maximum run.
+    saturation_dn : float or None, keyword-only
+        The frame's clipping level on the 8-bit scale (default 255; None: never clipped). No
+        band is sought where the frame is clipped both above and below it.
     min_length_px : int, keyword-only
-        Least number of columns that a curve of candidates must span (default 10: more than the
-        half stripe period of 8 px that bounds a stripe's end on a limb).
+        Curves spanning fewer columns are dropped before the choice of rows (default 3).
     link_gap_px : int, keyword-only
-        Curves separated by up to this many columns count as one for ``min_length_px``
-        (default 2: the dark gaps between books).
+        A curve may skip up to this many columns without a candidate (default 2).
+    bridge_gap_px : int, keyword-only
+        … and up to this many when it goes on in the same row, ±1 (default 6: the dark gaps
+        between books, where the laser lights almost nothing).
+    enter_cost, jump_cost : float, keyword-only
+        The choice of one row per column is the path through the columns of greatest total
+        evidence (row-smoothed response, DN, summed over the columns): entering a curve from "no
+        line" or leaving it costs ``enter_cost`` (so a curve alone must gather more than twice
+        that), switching from one curve to another in the next column costs ``jump_cost``
+        (defaults 150 and 150: ten columns at three times the threshold, a little less than the
+        shortest limb that the line crosses at 640×480). Entering or leaving at the image's left
+        or right border is free (the curve goes on outside).
+    gap_threshold : float, optional, keyword-only
+        A column skipped by a chosen curve takes the curve's row (±1) where the unsmoothed
+        response there is above this, DN (default: ``threshold``): hysteresis, for the dark
+        gaps a curve bridges.
+    centre_smooth_px : float, keyword-only
+        Standard deviation of the smoothing along rows of the residual before the centroid,
+        pixels (default 2).
     xor_tol_px : int, keyword-only
-        Tolerance of "the same place" between frames, pixels (default 1).
+        Tolerance of "the same place" of the mask XOR, pixels (default 1).
     height_px : float, keyword-only
-        Band height; sets the window of the sub-pixel centroid (default 7.5).
+        Band height, pixels (default 7.5).
 
     Returns
     -------
     HLine
         ``row_px`` (W,) float64, the band's sub-pixel centre row per column, NaN where none.
+
+    Raises
+    ------
+    InputError
+        Inputs of other shapes, NaN/inf in the response, or bad parameters.
     """
-    resp = np.asarray(response, dtype=np.float32)
-    if resp.ndim != 2:
-        raise InputError(f"response: expected a 2-D array, got shape {resp.shape}")
-    if not np.isfinite(resp).all():
-        raise InputError("response: contains NaN or infinite values")
+    resp, own = _evidence(response, "response")
     H, W = resp.shape
     m = check_mask(mask, "mask", (H, W))
     others = [check_mask(o, name, (H, W)) for o, name in ((prev_mask, "prev_mask"),
@@ -396,58 +878,139 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     for o, name in ((prev_response, "prev_response"), (next_response, "next_response")):
         if o is None:
             continue
-        o = np.asarray(o, np.float32)
+        o = _evidence(o, name)[0]
         if o.shape != (H, W):
             raise InputError(f"{name}: shape {o.shape} does not match the response's {(H, W)}")
         oresp.append(o)
-    min_len = int(min_length_px)
-    gap = int(link_gap_px)
-    tol = int(xor_tol_px)
-    if tol < 0 or gap < 0:
-        raise InputError(f"xor_tol_px and link_gap_px must be >= 0, got {xor_tol_px!r}, "
-                         f"{link_gap_px!r}")
+    ints = dict(xor_tol_px=xor_tol_px, link_gap_px=link_gap_px, bridge_gap_px=bridge_gap_px,
+                min_length_px=min_length_px, motion_grow_px=motion_grow_px)
+    for name, v in ints.items():
+        if int(v) < 0:
+            raise InputError(f"{name} must be >= 0, got {v!r}")
     h = _check_positive("height_px", height_px, minimum=0.5)
+    for name, v in (("enter_cost", enter_cost), ("jump_cost", jump_cost),
+                    ("own_ratio", own_ratio), ("centre_smooth_px", centre_smooth_px),
+                    ("min_width", min_width), ("max_width", max_width),
+                    ("low_level", low_level), ("low_width", low_width),
+                    ("residual_asymmetry", residual_asymmetry), ("motion_dn", motion_dn)):
+        _check_nonnegative(name, v)
+    gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
-    # XOR with the other frames: what stays put goes.
     if oresp:
-        raw = resp - static_response(oresp, tol_px=tol)
-        keep, sresp = _candidates(raw, threshold, smooth_px, support, support_ratio)
+        # What stays put goes: the frame less the other frames' minimum (the laser only adds
+        # light, and the other frames' bands lie elsewhere).
+        res = cv2.subtract(resp, static_response(oresp))
+        raw = hline_response(res, height_px=h, asymmetry=residual_asymmetry)
+        sresp = _smooth_rows(raw, _check_nonnegative("smooth_px", smooth_px))
+        rr, cc = _peak_list(sresp, raw, np.float32(threshold), np.float32(support),
+                            np.float32(support_ratio))
+        if len(oresp) == 2 and len(rr):
+            # Where the scene moves, the band must show in this frame alone as well.
+            moving = cv2.blur(cv2.absdiff(oresp[0], oresp[1]), (5, 5)) > float(motion_dn)
+            g = int(motion_grow_px)
+            if g > 1:
+                moving = cv2.dilate(moving.view(np.uint8), np.ones((g, g), np.uint8)).view(bool)
+            mv = moving[rr, cc]
+            if mv.any():
+                if own is None:
+                    own = hline_response(resp, height_px=h, asymmetry=OWN_ASYMMETRY)
+                ok = _own_support(own, rr[mv], cc[mv]) >= float(own_ratio) * sresp[rr[mv], cc[mv]]
+                keep_c = np.ones(len(rr), bool)
+                keep_c[np.nonzero(mv)[0][~ok]] = False
+                rr, cc = rr[keep_c], cc[keep_c]
+        if len(rr) and saturation_dn is not None:
+            # Where the frame is clipped above and below the band, no band can be seen in it
+            # (the residual there is only the other frames' structure, upside down).
+            d = int(round(0.5 * h + 1.0 + 0.25 * h))
+            up = resp[np.clip(rr - d, 0, H - 1), cc] >= float(saturation_dn)
+            down = resp[np.clip(rr + d, 0, H - 1), cc] >= float(saturation_dn)
+            rr, cc = rr[~(up & down)], cc[~(up & down)]
+        if len(rr):
+            # Band shape: a cut band or a blob is not the laser's centre.
+            rs = _smooth_rows(res, float(centre_smooth_px))
+            t5, b5 = _band_run(rs, rr, cc, h, 0.5, 0.0)
+            wd = b5 - t5
+            bad = ~(wd <= float(max_width) * h)  # NaN: the run goes on past 2h, a blob
+            narrow = wd < float(min_width) * h
+            if narrow.any():
+                # Narrow at half maximum: a band cut by an edge or a shadow, or a whole band
+                # whose brightness steps inside it (where the wall meets the floor). Only the
+                # second is still a band of the laser's height at a low level.
+                ni = np.nonzero(narrow)[0]
+                t1, b1 = _band_run(rs, rr[ni], cc[ni], h, float(low_level), float(support))
+                w1 = b1 - t1
+                whole = (w1 >= float(low_width) * h) & (w1 <= float(max_width) * h)
+                bad[ni[~whole]] = True
+                mid_low = np.full(len(rr), np.nan)
+                mid_low[ni[whole]] = 0.5 * (t1[whole] + b1[whole])
+            else:
+                mid_low = np.full(len(rr), np.nan)
+            rr, cc, mid_low = rr[~bad], cc[~bad], mid_low[~bad]
     else:
-        keep, sresp = _candidates(resp, threshold, smooth_px, support, support_ratio)
+        # No other frame: the frame's own candidates, with the paper's mask XOR if given.
+        res = None
+        raw = hline_response(resp, height_px=h)
+        keep, sresp = _candidates(raw, threshold, smooth_px, support, support_ratio)
         keep &= m
-        keep = xor_filter(keep, others, tol_px=tol)
-
-    # Short-segment removal: curves spanning fewer than min_length_px columns, once curves
-    # within link_gap_px columns of each other are joined.
-    link = keep.view(np.uint8)
-    if gap > 0:
-        link = cv2.dilate(link, np.ones((1, 2 * gap + 1), np.uint8))
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(link, connectivity=8)
-    width = stats[:, cv2.CC_STAT_WIDTH].astype(np.float32) - 2 * gap
-    width[0] = 0.0
-    span = width[labels]  # (H, W)
-    keep &= span >= min_len
+        keep = xor_filter(keep, others, tol_px=int(xor_tol_px))
+        rr, cc = np.nonzero(keep)
+        mid_low = np.full(len(rr), np.nan)
     out = np.full(W, np.nan)
-    if not keep.any():
+    if len(cc) == 0:
         return HLine(row_px=out)
+    order = np.argsort(cc.astype(np.int64) * H + rr, kind="stable")  # by column, then row
+    cc = cc[order].astype(np.int64)
+    rr = rr[order].astype(np.int64)
+    mid_low = mid_low[order]
+    score = sresp[rr, cc].astype(np.float64)
 
-    # One row per column: the longest curve, then the strongest response.
-    rmax = float(max(sresp.max(), 1.0))
-    score = np.where(keep, span + 0.5 * np.clip(sresp, 0, None) / rmax, -1.0)
-    cols = np.nonzero(keep.any(axis=0))[0]
-    rows = np.argmax(score, axis=0)[cols]
+    # Curves along the columns; short ones go.
+    cid, n_cur = _link_curves(cc, rr, W, int(link_gap_px), 1.0, 2.0, int(bridge_gap_px), 1.0)
+    first = np.full(n_cur, W, np.int64)
+    last = np.full(n_cur, -1, np.int64)
+    np.minimum.at(first, cid, cc)
+    np.maximum.at(last, cid, cc)
+    good = (last - first + 1) >= int(min_length_px)
+    if not good.any():
+        return HLine(row_px=out)
+    cid = np.where(good[cid], (np.cumsum(good) - 1)[cid], -1)
+    first, last = first[good], last[good]
 
-    # Sub-pixel centre: centroid of the smoothed response above half its peak, within ±h/2 rows
-    # (a band's response is symmetric about the band's centre).
-    k = int(math.ceil(0.5 * h))
-    offs = np.arange(-k, k + 1)
-    rr = rows[None, :] + offs[:, None]  # (2k+1, C)
-    inside = (rr >= 0) & (rr < H)
-    prof = sresp[np.clip(rr, 0, H - 1), cols[None, :]]
-    peak = sresp[rows, cols]
-    w = np.where(inside, np.clip(prof - 0.5 * peak[None, :], 0.0, None), 0.0)
-    wsum = w.sum(axis=0)
-    out[cols] = rows + (w * offs[:, None]).sum(axis=0) / np.maximum(wsum, 1e-12)
+    # One row per column: the path of greatest evidence.
+    chosen, curve = _choose_path(cc, cid, score, first, last, W, float(enter_cost),
+                                 float(jump_cost))
+    sel = chosen >= 0
+    cols = np.nonzero(sel)[0]
+    rows = rr[chosen[sel]]
+    mids = mid_low[chosen[sel]]
+
+    # Hysteresis: a column that a chosen curve skips takes the curve's row where the band is
+    # still there, weaker (a dark gap between books).
+    gapc = np.nonzero((curve >= 0) & ~sel)[0]
+    if len(gapc) and len(cols) >= 2:
+        j = np.searchsorted(cols, gapc)
+        jl, jr = np.clip(j - 1, 0, len(cols) - 1), np.clip(j, 0, len(cols) - 1)
+        inner = (j > 0) & (j < len(cols)) & (curve[cols[jl]] == curve[gapc]) & \
+            (curve[cols[jr]] == curve[gapc])
+        gapc = gapc[inner]
+        r0 = np.rint(np.interp(gapc, cols, rows.astype(np.float64))).astype(np.int64)
+        cand = np.clip(r0[None, :] + np.arange(-1, 2)[:, None], 1, H - 2)  # (3, G)
+        vals = raw[cand, gapc[None, :]]
+        best = np.argmax(vals, axis=0)
+        g_idx = np.arange(len(gapc))
+        ok = vals[best, g_idx] > gap_th
+        cols = np.concatenate([cols, gapc[ok]])
+        rows = np.concatenate([rows, cand[best, g_idx][ok]])
+        mids = np.concatenate([mids, np.full(int(ok.sum()), np.nan)])
+
+    # Sub-pixel centre: centroid of the residual's band (of the response without other frames).
+    if res is not None:
+        out[cols] = _centroid(rs, rows, cols, h)
+        # A band whose brightness steps inside it: the middle of its extent.
+        low = np.isfinite(mids)
+        out[cols[low]] = mids[low]
+    else:
+        out[cols] = _centroid(sresp, rows, cols, h)
     return HLine(row_px=out)
 
 
@@ -464,10 +1027,22 @@ def band_mask(hline: HLine, shape: tuple[int, int], *, height_px: float = HEIGHT
     if r.shape != (W,):
         raise InputError(f"hline: row_px has shape {r.shape}, expected ({W},) for a "
                          f"{W}×{H} frame")
-    half = 0.5 * float(height_px) + float(margin_px)
-    rows = np.arange(H, dtype=np.float64)[:, None]
-    with np.errstate(invalid="ignore"):
-        return np.abs(rows - r[None, :]) <= half
+    return _band_mask_kernel(r, H, 0.5 * float(height_px) + float(margin_px))
+
+
+@numba.njit(cache=True, nogil=True)
+def _band_mask_kernel(row_px, H, half):
+    W = row_px.shape[0]
+    out = np.zeros((H, W), np.bool_)
+    for j in range(W):
+        r = row_px[j]
+        if not np.isfinite(r):
+            continue
+        lo = max(int(math.ceil(r - half)), 0)
+        hi = min(int(math.floor(r + half)), H - 1)
+        for i in range(lo, hi + 1):
+            out[i, j] = True
+    return out
 
 
 # ----------------------------------------------------------------------------------------------

@@ -16,11 +16,15 @@ the plain recipe fail, and the stage handles both:
 The subject's cast shadow (stripe light blocked by the subject) differs from the background too
 and is part of the silhouette; that is expected and harmless, since it holds no V-lines
 (METHOD.md, step 2); ``irdepth.evaluate.silhouette_shadow_metrics`` measures it apart. Measured
-on the simulator's ``walk`` scene at 640×480: 98.6 % of the subject is in the silhouette; of
-the silhouette, 35 % is the cast shadow and 6 % other pixels (a one-pixel rim, the wall
-between limbs that the closing fills).
+on the simulator's ``walk`` scene at 640×480: 99.1 % of the subject is in the silhouette; of
+the silhouette, 35 % is the cast shadow and 6.6 % other pixels (a one-pixel rim, the wall
+between limbs that the closing fills). About 2.6 ms per 640×480 frame (one thread): OpenCV
+primitives throughout; the components' areas come from the Grana labelling, and only the few
+small components are erased, inside their bounding boxes.
 """
 from __future__ import annotations
+
+import math
 
 import cv2
 import numpy as np
@@ -96,7 +100,8 @@ def ir_silhouette(frame, background, *, hline: HLine | np.ndarray | None = None,
         differ from the wall's by less, the closing fills them).
     blur_px : float, keyword-only
         Standard deviation of the Gaussian blur of |frame − background| before the threshold,
-        pixels (default 1; 0 = none): averages the noise down so that a low threshold holds.
+        pixels (default 1; 0 = none; the kernel reaches ±2σ): averages the noise down so that a
+        low threshold holds.
     median_px : int, keyword-only
         Size of the median filter on the mask (odd; default 3; 1 = none).
     close_px : int, keyword-only
@@ -137,9 +142,10 @@ def ir_silhouette(frame, background, *, hline: HLine | np.ndarray | None = None,
             raise InputError(f"{name} must be >= 1, got {v!r}")
 
     # Background differencing
-    diff = np.abs(img - bg)
+    diff = cv2.absdiff(img, bg)
     if float(blur_px) > 0:
-        diff = cv2.GaussianBlur(diff, (0, 0), float(blur_px))
+        k = 2 * int(math.ceil(2.0 * float(blur_px))) + 1  # ±2σ
+        diff = cv2.GaussianBlur(diff, (k, k), float(blur_px))
     fg = diff > float(threshold)
     if band is not None:
         fg &= ~band
@@ -157,14 +163,19 @@ def ir_silhouette(frame, background, *, hline: HLine | np.ndarray | None = None,
     if band is not None and band.any():
         reach = int(np.ceil(band_height_px + 2 * band_margin_px)) + 3
         closed_v = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((reach, 1), np.uint8))
-        m = np.where(band, closed_v, m)
+        np.copyto(m, closed_v, where=band)
 
     # Connected components: small ones go (and, with no band known, thin wide ones).
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
-    keep = stats[:, cv2.CC_STAT_AREA] >= int(min_area_px)
+    n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+        m, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    drop = stats[:, cv2.CC_STAT_AREA] < int(min_area_px)
     if band is None:
         hgt = stats[:, cv2.CC_STAT_HEIGHT]
         wid = stats[:, cv2.CC_STAT_WIDTH]
-        keep &= ~((hgt <= int(thin_px)) & (wid >= 4 * hgt))
-    keep[0] = False
-    return keep[labels]
+        drop |= (hgt <= int(thin_px)) & (wid >= 4 * hgt)
+    out = labels > 0
+    for k in np.nonzero(drop[1:])[0] + 1:
+        x, y, w, h = stats[k, :4]
+        box = out[y:y + h, x:x + w]
+        box[labels[y:y + h, x:x + w] == k] = False
+    return out

@@ -1,8 +1,11 @@
 """IR-frame features (H-line, IR silhouette, V-lines) measured against the simulator's truth.
 
-Small captures (320×240, a dozen frames) are simulated once per module; every figure is checked
-against ground truth with the tolerance named in the test and kept in ``TOL``. The figures at
-640×480 are in ``bench/bench_features.py``'s output.
+Small captures (320×240, a dozen frames; one 640×480 capture of 8 frames for the H-line goals)
+are simulated once per module; every figure is checked against ground truth with the tolerance
+named in the test and kept in ``TOL``. Synthetic frames with a known answer check the parts on
+their own (the residual's static structure, a blob, the frame's border, the path of curves, the
+compiled kernels against NumPy/OpenCV references). The figures on 30-frame captures of every
+scene are in ``bench/bench_features.py``'s output.
 """
 from __future__ import annotations
 
@@ -15,8 +18,9 @@ from scipy.special import erf
 
 from irdepth import evaluate as ev
 from irdepth.errors import InputError
-from irdepth.hline import (band_mask, estimate_laser_height, hline_candidates, locate_hline,
-                           to_float_frame)
+import irdepth.hline as hl
+from irdepth.hline import (band_mask, estimate_laser_height, hline_candidates, hline_response,
+                           locate_hline, static_response, to_float_frame)
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
 from irdepth.sim.render import SimParams
@@ -28,17 +32,20 @@ from irdepth.vlines import detect_vlines, edge_pixels, link_edges
 W, H = 320, 240
 
 TOL = dict(
-    hline_recall=0.90,           # walk, 320×240 (measured 0.924; 0.955 at 640×480)
-    hline_false=0.08,            # walk, with the XOR step (measured 0.065; 0.224 without)
-    hline_error_px=0.1,          # median |row − true row| (measured 0.05)
-    hline_planes_recall=0.90,    # planes (measured 0.925; 0.978 at 640×480)
-    vline_recall_interior=0.95,  # ≥ 3 px from the outline (measured 0.965)
-    vline_recall_all=0.85,       # all foreground edge pixels (measured 0.89)
+    hline640_recall=0.96,        # planes 640×480, 8 frames (measured 0.968; 0.983 on 30 frames)
+    hline640_false=0.012,        # … false found columns (measured 0.009; 0.002 on 30 frames)
+    hline_recall=0.91,           # walk 320×240 (measured 0.925)
+    hline_false=0.07,            # … (measured 0.060; 0.208 for the frame alone)
+    hline_planes_recall=0.91,    # planes 320×240 (measured 0.929)
+    hline_planes_false=0.075,    # … (measured 0.065)
+    hline_error_px=0.1,          # median |row − true row| (measured 0.05–0.065)
+    vline_recall_interior=0.95,  # ≥ 3 px from the outline (measured 0.960)
+    vline_recall_all=0.87,       # all foreground edge pixels (measured 0.884)
     vline_board_error_px=0.15,   # fronto-parallel board (measured 0.054)
-    vline_mixed=0.03,            # segments joining fg and bg (measured 0.021; 0.008 at 640×480)
-    sil_recall=0.95,             # walk (measured 0.970; 0.99 at 640×480)
-    sil_other=0.16,              # lit non-subject pixels in the silhouette (measured 0.134)
-    laser_height_px=0.5,         # |estimate − 7.5| (measured 7.35)
+    vline_mixed=0.03,            # segments joining fg and bg (measured 0.026; 0.007 at 640×480)
+    sil_recall=0.95,             # walk (measured 0.965; 0.99 at 640×480)
+    sil_other=0.14,              # lit non-subject pixels in the silhouette (measured 0.122)
+    laser_height_px=0.5,         # |estimate − 7.5| (measured 7.34)
 )
 
 
@@ -99,11 +106,33 @@ def planes(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def planes640(tmp_path_factory):
+    """8 frames of the planes scene at 640×480, where the H-line goals are stated."""
+    path = tmp_path_factory.mktemp("feat") / "planes640"
+    simulate(path, scene="planes", n_frames=8, rig=default_rig(640, 480), seed=4)
+    rec = Recording(path)
+    rig = rec.rig
+    rays = rig.ir_camera.ray_grid()
+    cands = [hline_candidates(rec.ir_frame(i)) for i in range(rec.n_ir)]
+    n = rec.n_ir
+    found, true = [], []
+    for i in range(n):
+        p, q = (i - 1, i + 1) if 0 < i < n - 1 else ((1, 2) if i == 0 else (n - 2, n - 3))
+        found.append(locate_hline(cands[i][1], cands[i][0], prev_response=cands[p][1],
+                                  next_response=cands[q][1]).row_px)
+        true.append(ev.true_hline_rows(rec.gt_ir_depth_m(i), rays, rig.my_m,
+                                       float(rec.gt_hplane()[i]), _gt(path, "ir_laser", i)))
+    return np.concatenate(found), np.concatenate(true)
+
+
+@pytest.fixture(scope="module")
 def turnaround(tmp_path_factory):
     """A narrow sweep whose upper turnaround falls between frames 3 and 4, mid-image."""
     path = tmp_path_factory.mktemp("feat") / "turn"
-    # Triangle sweep, 2 Hz at 30 fps: frames 3 and 4 straddle the cycle's midpoint (β max).
-    phase = 0.5 - (2.0 / 30.0) * 3.5
+    # Triangle sweep at the simulator's rate: frames 3 and 4 straddle the cycle's midpoint
+    # (β max) symmetrically.
+    hz = SimParams().sweep_hz
+    phase = 0.5 - (hz / 30.0) * 3.5
     params = SimParams(beta_range=(-0.2, 0.25), sweep_phase=phase)
     simulate(path, scene="planes", n_frames=8, rig=default_rig(W, H), params=params, seed=5,
              n_background=3)
@@ -148,27 +177,179 @@ def _hline_metrics(run, key="hline"):
                             np.concatenate(run["true_rows"]))
 
 
-def test_hline_recall_at_least_90pct_within_1px_walk(walk):
+def test_hline_planes_640_recall_at_least_96pct_false_at_most_1_2pct(planes640):
+    found, true = planes640
+    m = ev.hline_metrics(found, true)
+    assert m["n_true"] > 3000
+    assert m["recall"] >= TOL["hline640_recall"], m
+    assert m["false_fraction"] <= TOL["hline640_false"], m
+    assert m["median_error_px"] <= TOL["hline_error_px"], m
+
+
+def test_hline_walk_320_recall_at_least_91pct_false_at_most_7pct(walk):
     m = _hline_metrics(walk)
     assert m["n_true"] > 2000
     assert m["recall"] >= TOL["hline_recall"], m
+    assert m["false_fraction"] <= TOL["hline_false"], m
 
 
-def test_hline_recall_at_least_90pct_within_1px_planes(planes):
+def test_hline_planes_320_recall_at_least_91pct_false_at_most_7_5pct(planes):
     m = _hline_metrics(planes)
     assert m["recall"] >= TOL["hline_planes_recall"], m
+    assert m["false_fraction"] <= TOL["hline_planes_false"], m
 
 
-def test_hline_false_columns_at_most_8pct_and_xor_cuts_them_by_half(walk):
-    with_xor = _hline_metrics(walk)
-    without = _hline_metrics(walk, "hline_none")
-    assert with_xor["false_fraction"] <= TOL["hline_false"], with_xor
-    assert with_xor["false_fraction"] <= 0.5 * without["false_fraction"], (with_xor, without)
+def test_hline_residual_cuts_false_columns_of_the_frame_alone_by_half(walk):
+    with_others = _hline_metrics(walk)
+    alone = _hline_metrics(walk, "hline_none")
+    assert with_others["false_fraction"] <= 0.5 * alone["false_fraction"], (with_others, alone)
 
 
 def test_hline_subpixel_median_error_below_0_1px(walk, planes):
     for run in (walk, planes):
         assert _hline_metrics(run)["median_error_px"] <= TOL["hline_error_px"]
+
+
+# Synthetic frames: a wall with horizontal structure, a band 7.5 rows tall.
+
+def _band(rows, centre, height=7.5, amp=30.0):
+    """Column profile of a band of ``height`` rows centred on ``centre`` (soft ends)."""
+    return amp * 0.5 * (erf((rows - centre + 0.5 * height) / 0.9)
+                        - erf((rows - centre - 0.5 * height) / 0.9))
+
+
+def _frames_with_band(base, centres, amp=30.0, seed=1):
+    rng = np.random.default_rng(seed)
+    rows = np.arange(base.shape[0], dtype=np.float64)[:, None]
+    out = []
+    for c in centres:
+        f = base + (_band(rows, c, amp=amp) if c is not None else 0.0)
+        out.append(np.clip(f + rng.normal(0, 1.0, base.shape), 0, 255).astype(np.uint8))
+    return out
+
+
+def _locate(frames, **kw):
+    c = [hline_candidates(f) for f in frames]
+    return locate_hline(c[1][1], c[1][0], prev_response=c[0][1], next_response=c[2][1], **kw)
+
+
+def test_hline_found_on_a_dark_gap_under_a_bright_shelf():
+    # The static structure's own response is strongly negative where the band lands (a dark gap
+    # under a bright bar): the residual of the frame less the other frames' minimum holds the
+    # band alone.
+    base = np.full((120, 160), 20.0)
+    base[40:44] = 120.0                          # a bright shelf front
+    base[44:60] = 8.0                            # the dark gap under it
+    frames = _frames_with_band(base, [15.0, 51.3, 95.0], amp=25.0)
+    h = _locate(frames)
+    assert h.found.mean() > 0.95
+    assert np.nanmax(np.abs(h.row_px - 51.3)) <= 0.3
+
+
+def test_hline_finds_a_band_at_the_bottom_border():
+    base = np.full((100, 120), 40.0)
+    frames = _frames_with_band(base, [20.0, 96.5, 50.0])
+    h = _locate(frames)
+    assert h.found.mean() > 0.95
+    assert np.nanmedian(np.abs(h.row_px - 96.5)) <= 0.5
+
+
+def test_hline_refuses_a_blob_that_only_this_frame_shows():
+    # A hand at the end of its swing: brighter than both other frames, but 20 rows tall.
+    base = np.full((120, 160), 30.0)
+    frames = _frames_with_band(base, [None, None, None])
+    frames[1] = frames[1].copy()
+    frames[1][50:70, 40:120] = 150
+    assert not _locate(frames).found.any()
+    # The same place with a band of the laser's height is the line.
+    frames = _frames_with_band(base, [None, 60.0, None], amp=60.0)
+    assert _locate(frames).found[40:120].all()
+
+
+def test_hline_isolated_short_piece_needs_twice_the_enter_cost():
+    base = np.full((100, 200), 30.0)
+    rows = np.arange(100, dtype=np.float64)[:, None]
+    frames = _frames_with_band(base, [None, None, None])
+    for width, expect in ((6, False), (40, True)):
+        f = frames[1].astype(np.float64)
+        f[:, 80:80 + width] += _band(rows, 50.0)[:, :1].repeat(width, axis=1)
+        fr = [frames[0], np.clip(f, 0, 255).astype(np.uint8), frames[2]]
+        found = _locate(fr).found
+        assert found[80:80 + width].any() == expect, width
+        # evidence of 6 columns × 30 DN = 180 < 2 × enter_cost (300); 40 columns: 1200
+    assert _locate(fr, enter_cost=1000.0).found.sum() == 0
+
+
+def test_hline_bridges_dark_gaps_on_its_row_and_fills_them_where_the_band_is_faint():
+    base = np.full((100, 200), 30.0)
+    rows = np.arange(100, dtype=np.float64)[:, None]
+    band = _band(rows, 50.0)[:, 0]
+    f = base.copy()
+    f += band[:, None]
+    f[:, 60:64] = 30.0 + 0.25 * band[:, None]   # a faint gap: the band at a quarter (7.5 DN)
+    f[:, 120:124] = 30.0                        # a dark gap: no light at all
+    fr = _frames_with_band(base, [None, None, None])
+    fr[1] = np.clip(f + np.random.default_rng(2).normal(0, 1, f.shape), 0, 255).astype(np.uint8)
+    h = _locate(fr)
+    assert h.found[60:64].all()                 # hysteresis: the curve's row, weaker
+    assert not h.found[121:123].any()           # nothing there to fill
+    assert h.found[:120].sum() + h.found[124:].sum() >= 190
+    assert np.nanmax(np.abs(h.row_px - 50.0)) <= 0.5
+
+
+def test_hline_evidence_is_the_frame_and_its_own_two_sided_response(walk):
+    f = walk["frames"][3]
+    mask, ev_ = hline_candidates(f)
+    assert ev_.shape == (2,) + f.shape and ev_.dtype == np.float32
+    np.testing.assert_array_equal(ev_[0], f.astype(np.float32))
+    np.testing.assert_allclose(ev_[1], hline_response(f, asymmetry=1.0), atol=1e-4)
+    # A frame alone as the response gives the same line as its evidence.
+    c = walk["cands"]
+    a = locate_hline(c[3][1], c[3][0], prev_response=c[2][1], next_response=c[4][1])
+    b = locate_hline(c[3][1][0], c[3][0], prev_response=c[2][1][0], next_response=c[4][1][0])
+    np.testing.assert_allclose(a.row_px, b.row_px, equal_nan=True, atol=1e-6)
+    np.testing.assert_array_equal(static_response([c[2][1][0], c[4][1][0]]),
+                                  np.minimum(c[2][1][0], c[4][1][0]))
+
+
+def _box_kernel_ref(lo, hi, half):
+    k = np.arange(-half, half + 1, dtype=np.float64)
+    w = np.clip(np.minimum(k + 0.5, hi) - np.maximum(k - 0.5, lo), 0.0, None)
+    return (w / w.sum()).astype(np.float32).reshape(-1, 1)
+
+
+@pytest.mark.parametrize("height,asym", [(7.5, 0.25), (5.0, 1.0), (8.0, 0.0)])
+def test_compiled_band_filter_equals_opencv_box_filters(height, asym):
+    img = np.random.default_rng(3).uniform(0, 255, (60, 50)).astype(np.float32)
+    s, g = 0.5 * height, 1.0
+    half = int(math.ceil(0.5 * height + g + s))
+    boxes = ((-0.5 * height, 0.5 * height), (-0.5 * height - g - s, -0.5 * height - g))
+    c, a = (cv2.filter2D(img, cv2.CV_32F, _box_kernel_ref(lo, hi, half),
+                         borderType=cv2.BORDER_REFLECT) for lo, hi in boxes)
+    b = cv2.filter2D(img, cv2.CV_32F, _box_kernel_ref(-0.5 * height - g - s, -0.5 * height - g,
+                                                      half)[::-1].copy(),
+                     borderType=cv2.BORDER_REFLECT)
+    ref = c - 0.5 * (a + b) - 0.5 * asym * np.abs(a - b)
+    got = hline_response(img, height_px=height, asymmetry=asym)
+    inner = slice(half + 1, -half - 1)           # away from the rows where one side box is out
+    np.testing.assert_allclose(got[inner], ref[inner], atol=0.02)
+
+
+@pytest.mark.parametrize("sigma", [1.0, 2.0, 3.0])
+def test_compiled_row_smoothing_equals_opencv(sigma):
+    img = np.random.default_rng(4).uniform(0, 255, (20, 70)).astype(np.float32)
+    k = int(math.ceil(3 * sigma))
+    ref = cv2.GaussianBlur(img, (2 * k + 1, 1), sigma, sigmaY=0, borderType=cv2.BORDER_REFLECT)
+    np.testing.assert_allclose(hl._smooth_rows(img, sigma), ref, atol=1e-3)
+
+
+def test_band_mask_is_the_rows_within_half_a_band_and_the_margin():
+    r = np.random.default_rng(5).uniform(-5, 65, 40)
+    r[::7] = np.nan
+    m = band_mask(HLine(row_px=r), (60, 40), height_px=7.5, margin_px=2.0)
+    rows = np.arange(60)[:, None]
+    with np.errstate(invalid="ignore"):
+        np.testing.assert_array_equal(m, np.abs(rows - r[None, :]) <= 5.75)
 
 
 def test_hline_kept_at_turnaround_offline_and_live_lost_by_plain_xor(turnaround):
@@ -211,7 +392,7 @@ def test_hline_uint16_gives_the_same_rows_as_uint8(walk):
 # Silhouette
 # ----------------------------------------------------------------------------------------------
 
-def test_silhouette_recall_at_least_95pct_shadow_reported_apart(walk):
+def test_silhouette_recall_at_least_95pct_other_at_most_14pct_shadow_apart(walk):
     S, T, L = np.stack(walk["sil"]), np.stack(walk["fg"]), np.stack(walk["lit"])
     m = ev.mask_metrics(S, T)
     sh = ev.silhouette_shadow_metrics(S, T, L)
@@ -239,7 +420,7 @@ def test_silhouette_leaves_the_laser_band_on_the_wall_out(planes, walk):
 # V-lines
 # ----------------------------------------------------------------------------------------------
 
-def test_vline_recall_at_least_95pct_interior_85pct_all_within_half_px(walk):
+def test_vline_recall_at_least_95pct_interior_87pct_all_within_half_px(walk):
     frames = range(len(walk["vl"]))
     found, true_in = _vline_arrays(walk, frames, _interior)
     m_in = ev.vline_metrics(*found, *true_in)
@@ -330,6 +511,21 @@ def test_vline_never_bridges_a_silhouette_gap():
                for k in range(2))
     v = detect_vlines(img, None, max_gap_rows=3)
     assert v.n_segments == 1 and len(v.row) == 60
+
+
+def test_vline_compiled_path_equals_edge_pixels_then_link_edges(walk):
+    # detect_vlines runs one compiled pass (edges clipped to the silhouette on the fly); the
+    # public two-step path (NumPy edge_pixels, then link_edges) must give the same segments.
+    for i in (2, 7):
+        f, s, h = walk["frames"][i], walk["sil"][i], walk["hline"][i]
+        fast = detect_vlines(f, s, hline=h)
+        r, c, p, st = edge_pixels(f)
+        slow = link_edges(r, c, p, (H, W), strength=st, inside=s,
+                          band=band_mask(h, (H, W)))
+        assert fast.n_segments == slow.n_segments > 20
+        np.testing.assert_array_equal(fast.row, slow.row)
+        np.testing.assert_allclose(fast.col_px, slow.col_px, atol=1e-4)
+        np.testing.assert_array_equal(fast.polarity, slow.polarity)
 
 
 @pytest.mark.parametrize("subpixel,tol_px", [("gaussian", 0.005), ("parabola", 0.05)])
