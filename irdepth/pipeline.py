@@ -3,9 +3,9 @@
 Stages, each a pure function of its own module, chained here (paper Sections III–IV):
 
 1. ``hline.hline_candidates``   matched filter for the laser band, per IR frame;
-2. ``hline.locate_hline``       XOR with the neighbouring frames' candidates, short segments
-                                removed, sub-pixel centre per column (needs the next frame offline,
-                                only the previous one in causal mode);
+2. ``hline.locate_hline``       the static scene (per-pixel minimum of two other frames: offline
+                                the previous and the next, causally the two previous) removed —
+                                the XOR step —, band shape tests, one sub-pixel row per column;
 3. ``silhouette.ir_silhouette`` background difference → IR foreground;
 4. ``vlines.detect_vlines``     stripe edges → V-line segments clipped to the silhouette;
 5. ``identify.Identifier``      H-plane β, then α of every V-line (intra, inter, counting, inter
