@@ -309,7 +309,8 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
     import cv2
 
     from irdepth.errors import InputError
-    from irdepth.types import METHOD_NAMES
+    from irdepth.hplane import hline_depth_m
+    from irdepth.types import METHOD_NAMES, HLine
 
     if not rec.has_gt:
         raise InputError(f"{rec.path}: the recording has no ground truth (gt/) to evaluate against")
@@ -381,11 +382,7 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
             hr = L["hline_row_px"]
             hc = np.flatnonzero(np.isfinite(hr))
             if len(hc):
-                r0 = np.clip(np.floor(hr[hc]).astype(int), 0, rays.shape[0] - 2)
-                fr = hr[hc] - r0
-                vy = rays[r0, hc, 1] * (1 - fr) + rays[r0 + 1, hc, 1] * fr
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    zh = rig.my_m / (vy - beta)
+                zh = hline_depth_m(HLine(row_px=hr), beta, rig)[hc]
                 zth = _sample(zt_img, hr[hc], hc)
                 okh = (zth > 0) & np.isfinite(zh) & (zh > 0) & (np.abs(hr[hc] - true_rows[hc]) <= 1.0)
                 eh = np.abs(zh[okh] - zth[okh])

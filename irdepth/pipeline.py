@@ -83,13 +83,13 @@ class _Span:
         self.t.n[self.name] += 1
 
 
-def _line_samples(fl: FrameLines, rig, silhouette: np.ndarray | None = None
+def _line_samples(fl: FrameLines, z: np.ndarray, rig, silhouette: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Identified line pixels and H-line pixels with their depth: rows, cols, depth_m, confidence.
+    """Identified line pixels (depth ``z`` from :func:`line_depth_m`) and H-line pixels with their
+    depth: rows, cols, depth_m, confidence.
 
     H-line pixels are kept only inside the IR silhouette (the subject), as the V-lines are."""
     vl = fl.vlines
-    z = line_depth_m(vl, fl.alpha, rig)
     ok = np.isfinite(z) & (z > 0)
     rows, cols, depth, conf = [vl.row[ok]], [vl.col_px[ok]], [z[ok]], [np.asarray(fl.confidence)[ok]]
     if np.isfinite(fl.beta):
@@ -168,9 +168,9 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         nonlocal video, n_vis_done
         with timer("triangulate"):
             sparse_mm = sparse_depth_image(fl, rig)
-            rows, cols, depth, conf = _line_samples(fl, rig, silhouettes.pop(fl.index, None))
             vl = fl.vlines
             z_lines = line_depth_m(vl, fl.alpha, rig)
+            rows, cols, depth, conf = _line_samples(fl, z_lines, rig, silhouettes.pop(fl.index, None))
         with timer("write"):
             out.write_ir_lines(fl.index, sparse_mm)
             out.write_lines(fl.index, row=vl.row, col_px=vl.col_px, start=vl.start, polarity=vl.polarity,

@@ -7,7 +7,6 @@ irdepth.evaluate.line_depth_metrics on the true foreground.
 """
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest

@@ -21,7 +21,7 @@ light.
 from __future__ import annotations
 
 import concurrent.futures as cf
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -136,7 +136,7 @@ class Renderer:
         scene = Scene(scene.name, sorted(scene.parts, key=lambda p: not p.static), scene.description)
         self.scene = scene
         offs, faces, fg, part_of_face = 0, [], [], []
-        ir_tex, rgb_tex, albedo, rgb = [], [], [], []
+        ir_tex, rgb_tex = [], []
         for k, p in enumerate(scene.parts):
             nv = len(p.ir_texture)
             faces.append(p.faces + offs)

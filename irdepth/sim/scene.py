@@ -184,7 +184,6 @@ def _room(rig: Rig, room: Room, rng: np.random.Generator) -> list[Part]:
     x0, x1 = room.shelf_x_m
     depth = 0.30
     zb = W - 0.01
-    zf = zb - depth
     top = -0.75
     th = 0.02
     for i, x in enumerate([x0, x1]):
