@@ -18,6 +18,22 @@ Prints a table and, last, one JSON line with every figure.
     python bench/bench_dense.py                       # simulates walk 640×480, 45 IR frames
     python bench/bench_dense.py --rec REC             # an existing simulated recording
     python bench/bench_dense.py --width 320 --height 240 --scene occlude
+
+With ``--from-out OUT --rec REC`` the lines are instead the REAL ones a reconstruction handed
+over (``OUT/ir_lines/NNNNNN.png`` of the IR frame exposed with each VIS frame, the confidence of
+``OUT/lines/``), and the figures are pooled over all frames as ``irdepth eval`` pools them:
+
+* the sparse samples against the truth, in the IR frame (``gt/ir_depth``) and projected into
+  the VIS frame (``gt/vis_depth``, on the true VIS foreground): gross fraction (> 5 cm), and
+  what the robust filter of :func:`irdepth.densify.densify` removes of the gross and of the
+  good samples;
+* the silhouette (``vis_silhouette`` with these lines) against ``gt/vis_mask``;
+* every interpolator in the true mask and in the estimated silhouette (coverage, spill, median
+  and 90th percentile |z − z_true|), and the reconstruction's own ``depth/`` for reference.
+
+    irdepth simulate --scene walk --seconds 3 -o /tmp/dense2/walk
+    irdepth reconstruct /tmp/dense2/walk -o /tmp/dense2/out_walk
+    python bench/bench_dense.py --from-out /tmp/dense2/out_walk --rec /tmp/dense2/walk
 """
 from __future__ import annotations
 
@@ -86,6 +102,225 @@ def truth_lines(rec: Recording, k: int, *, rng: np.random.Generator, noise_m: fl
     return rows[keep], cols[keep], z[keep], conf[keep]
 
 
+def real_lines(reader, rec: Recording, k: int):
+    """The line depths a reconstruction handed over for the IR frame exposed with VIS frame k.
+
+    ``ir_lines/`` holds V-line pixels at their rounded column and the H-line (across the whole
+    image); the confidence of a V-line pixel comes from ``lines/`` when it is there (the
+    pipeline's own), 0.8 for the rest (the H-line's, as in the pipeline). Returns rows,
+    cols_px, depth_m, confidence (N,), or None if the reconstruction has no such IR frame.
+    """
+    i = rec.ir_frame_of_vis(k)
+    if i not in reader._ir_set:
+        return None
+    z = reader.ir_lines_m(i)
+    rows, cols = np.nonzero(z > 0)
+    conf = np.full(len(rows), 0.8)
+    lines = reader.lines(i)
+    if lines is not None and len(lines["row"]):
+        cimg = np.zeros(z.shape, np.float64)
+        ok = np.isfinite(lines["depth_m"]) & (lines["depth_m"] > 0)
+        r = lines["row"][ok].astype(np.int64)
+        c = np.clip(np.round(lines["col_px"][ok]).astype(np.int64), 0, z.shape[1] - 1)
+        cimg[r, c] = lines["confidence"][ok]
+        v = cimg[rows, cols] > 0
+        conf[v] = cimg[rows, cols][v]
+    return rows.astype(np.float64), cols.astype(np.float64), z[rows, cols], conf
+
+
+def plane_lattice(reader) -> dict[int, np.ndarray]:
+    """The V-planes of a reconstruction: α of its identified segments, per polarity, fitted by
+    an equally spaced lattice (α = a + step·k) and extended by two planes at either end — what
+    the identification's catalogue holds, rebuilt from ``lines/``."""
+    alphas: dict[int, list] = {1: [], -1: []}
+    for i in reader.ir_frames:
+        L = reader.lines(i)
+        if L is None:
+            continue
+        ok = np.isfinite(L["alpha"])
+        for p in (1, -1):
+            alphas[p].append(L["alpha"][ok & (L["polarity"] == p)])
+    out = {}
+    for p in (1, -1):
+        a = np.sort(np.concatenate(alphas[p])) if alphas[p] else np.zeros(0)
+        if len(a) < 10:
+            continue
+        g = np.diff(a)
+        step = float(np.median(g[g > 0.1 * g.max()]))
+        k = np.round((a - a[0]) / step)
+        A = np.stack([np.ones_like(k), k], 1)
+        (a0, st), *_ = np.linalg.lstsq(A, a, rcond=None)
+        ks = np.arange(k.min() - 2, k.max() + 3)
+        out[p] = a0 + st * ks
+    return out
+
+
+def real_candidates(reader, rec: Recording, k: int, planes):
+    """The unidentified segments of the IR frame exposed with VIS frame k, as candidates."""
+    from irdepth.project import project_candidates_to_vis
+
+    L = reader.lines(rec.ir_frame_of_vis(k))
+    if L is None or not len(L["row"]):
+        return None
+    st = L["start"]
+    un = ~np.isfinite(L["alpha"])
+    seg = np.repeat(np.arange(len(st) - 1), np.diff(st))
+    pix = un[seg]
+    seg_ids, seg_new = np.unique(seg[pix], return_inverse=True)
+    return project_candidates_to_vis(L["row"][pix].astype(np.float64), L["col_px"][pix], seg_new,
+                                     L["polarity"][seg_ids], planes, rec.rig)
+
+
+def real_unidentified(reader, rec: Recording, k: int, depth_m: float):
+    """The unidentified line pixels of the IR frame of VIS frame k projected at one rough depth
+    (the frame's median line depth): evidence of the subject for the silhouette."""
+    L = reader.lines(rec.ir_frame_of_vis(k))
+    if L is None or not len(L["row"]) or not np.isfinite(depth_m):
+        return None
+    seg = np.repeat(np.arange(len(L["start"]) - 1), np.diff(L["start"]))
+    pix = ~np.isfinite(L["alpha"])[seg]
+    ev, _ = project_lines_to_vis(L["row"][pix].astype(np.float64), L["col_px"][pix],
+                                 np.full(int(pix.sum()), depth_m), rec.rig)
+    return ev
+
+
+def _pool(frames: list[dict]) -> dict:
+    return {k: np.stack([f[k] for f in frames]) for k in frames[0]}
+
+
+def main_from_out(args) -> int:
+    """The ``--from-out`` mode: the VIS stage on a reconstruction's real lines (module doc)."""
+    from irdepth.evaluate import line_depth_metrics
+    from irdepth.output import ReconstructionReader
+
+    if args.rec is None:
+        raise SystemExit("--from-out needs --rec REC (the recording it came from)")
+    reader = ReconstructionReader(args.from_out)
+    reader._ir_set = set(reader.ir_frames)
+    rec = Recording(args.rec)
+    rig = rec.rig
+    fx = rig.vis_camera.fx_px
+    model = vis_background(rec.background_vis())
+    kw = json.loads(args.densify_kw) if args.densify_kw else {}
+    methods = list(DENSIFY_METHODS) if args.methods is None else args.methods.split(",")
+    planes = None
+    if args.candidates == "out":
+        planes = plane_lattice(reader)
+    elif args.candidates == "truth":
+        vp = rec.gt_vplanes()
+        planes = {p: vp["alpha"][vp["polarity"] == p] for p in (1, -1)}
+    ir_err = {"z": [], "zt": []}
+    vis_err = {"z": [], "zt": [], "kept": []}
+    cand_err = {"z": [], "zt": []}
+    sil = []
+    dense: dict = {w: {m: [] for m in methods} for w in ("gt_mask", "est_mask")}
+    own = []
+    ms: dict = {m: [] for m in methods}
+    n_vis = rec.n_vis if args.max_frames is None else min(rec.n_vis, args.max_frames)
+    for k in range(n_vis):
+        got = real_lines(reader, rec, k)
+        if got is None:
+            continue
+        rows, cols, z, conf = got
+        i = rec.ir_frame_of_vis(k)
+        zt_ir = rec.gt_ir_depth_m(i)
+        fg_ir = rec.gt_ir_mask(i)
+        r, c = rows.astype(np.int64), cols.astype(np.int64)
+        on = fg_ir[r, c] & (zt_ir[r, c] > 0)
+        ir_err["z"].append(z[on])
+        ir_err["zt"].append(zt_ir[r, c][on])
+        rgb = rec.vis_frame(k)
+        zt, mt = rec.gt_vis_depth_m(k), rec.gt_vis_mask(k)
+        sp, spc = project_lines_to_vis(rows, cols, z, rig, confidence=conf)
+        fkw = dict(kw)
+        if planes is not None:
+            fkw["candidates"] = real_candidates(reader, rec, k, planes)
+        extra = real_unidentified(reader, rec, k, float(np.median(z))) if args.evidence else None
+        vmask = vis_silhouette(rgb, model, sparse_depth_m=sp, extra_evidence=extra)
+        sil.append(mask_metrics(vmask, mt))
+        # The samples the dense stage keeps (in the true mask), against the truth
+        _, det = densify(sp, mt, rgb=rgb, confidence=spc, focal_px=fx, return_details=True,
+                         **fkw)
+        has = (sp > 0) & mt & (zt > 0)
+        vis_err["z"].append(sp[has])
+        vis_err["zt"].append(zt[has])
+        vis_err["kept"].append(det["samples"][has] > 0)
+        added = (sp <= 0) & (det["samples"] > 0) & mt & (zt > 0)
+        cand_err["z"].append(det["samples"][added])
+        cand_err["zt"].append(zt[added])
+        for m in methods:
+            for which, mask in (("gt_mask", mt), ("est_mask", vmask)):
+                t0 = time.perf_counter()
+                d = densify(sp, mask, method=m, rgb=rgb, confidence=spc, focal_px=fx, **fkw)
+                if which == "est_mask":
+                    ms[m].append(1e3 * (time.perf_counter() - t0))
+                dense[which][m].append(dict(d=d.astype(np.float32), zt=zt.astype(np.float32),
+                                            mt=mt))
+        if k in reader.depth_frames:
+            own.append(dict(d=reader.depth_m(k).astype(np.float32), zt=zt.astype(np.float32),
+                            mt=mt))
+    if not sil:
+        raise SystemExit(f"{args.from_out}: no IR frame of a VIS frame was reconstructed")
+    cat = {k: np.concatenate(v) for k, v in vis_err.items()}
+    kept = cat["kept"]
+    bad = np.abs(cat["z"] - cat["zt"]) > 0.05
+    ir_m = line_depth_metrics(np.concatenate(ir_err["z"]), np.concatenate(ir_err["zt"]),
+                              np.ones(sum(len(a) for a in ir_err["z"]), bool))
+    summary: dict = dict(
+        mode="from_out", out=str(args.from_out), recording=str(args.rec),
+        vis_frames=len(sil), densify_kw=kw,
+        ir_lines=dict(gross_fraction=ir_m["gross_fraction"],
+                      median_abs_error_m=ir_m["median_abs_error_m"], n=ir_m["n_identified"]),
+        sparse_vis=dict(n=int(len(bad)), gross_fraction=float(bad.mean()),
+                        gross_removed=float((~kept[bad]).mean()) if bad.any() else float("nan"),
+                        good_removed=float((~kept[~bad]).mean()) if (~bad).any() else float("nan"),
+                        gross_fraction_kept=float(bad[kept].mean()) if kept.any() else float("nan")),
+        candidates=dict(source=args.candidates, n_added=int(sum(len(a) for a in cand_err["z"])),
+                        gross_fraction=float(np.mean(np.abs(np.concatenate(cand_err["z"]) -
+                                                            np.concatenate(cand_err["zt"])) > 0.05))
+                        if sum(len(a) for a in cand_err["z"]) else float("nan")),
+        silhouette={k: float(np.mean([s_[k] for s_ in sil])) for k in ("iou", "recall", "precision")},
+    )
+    for which in ("gt_mask", "est_mask"):
+        summary[which] = {}
+        for m, fr in dense[which].items():
+            p = _pool(fr)
+            summary[which][m] = dense_metrics(p["d"], p["zt"], p["mt"])
+            if which == "est_mask":
+                summary[which][m]["ms"] = float(np.mean(ms[m]))
+    if own:
+        p = _pool(own)
+        summary["reconstruction_depth"] = dense_metrics(p["d"], p["zt"], p["mt"])
+    s = summary
+    print(f"{s['out']}: {s['vis_frames']} VIS frames, real lines, densify kw {kw}")
+    print(f"IR line pixels on the true fg: gross (> 5 cm) {s['ir_lines']['gross_fraction']:.4f}, "
+          f"median {100 * s['ir_lines']['median_abs_error_m']:.2f} cm, n {s['ir_lines']['n']}")
+    v = s["sparse_vis"]
+    print(f"projected samples on the true VIS fg: gross {v['gross_fraction']:.4f}; filter removes "
+          f"{v['gross_removed']:.3f} of the gross, {v['good_removed']:.3f} of the good; gross "
+          f"left {v['gross_fraction_kept']:.4f}")
+    ca = s["candidates"]
+    if ca["source"] != "none":
+        print(f"unidentified segments resolved ({ca['source']} planes): {ca['n_added']} samples "
+              f"added, gross {ca['gross_fraction']:.4f}")
+    si = s["silhouette"]
+    print(f"silhouette IoU {si['iou']:.4f} recall {si['recall']:.4f} precision {si['precision']:.4f}")
+    for which, title in (("gt_mask", "densify in the true mask"),
+                         ("est_mask", "densify in the estimated silhouette")):
+        print(f"{title:36s}  coverage  spill   median cm  p90 cm     ms")
+        for m, r in s[which].items():
+            star = "*" if m == DEFAULT_METHOD else " "
+            print(f"  {m:10s}{star}                         {r['coverage']:.4f}  {r['spill']:.4f}  "
+                  f"{100 * r['median_abs_error_m']:6.2f}    {100 * r['p90_abs_error_m']:6.2f}"
+                  + (f"   {r['ms']:6.1f}" if "ms" in r else ""))
+    if "reconstruction_depth" in s:
+        r = s["reconstruction_depth"]
+        print(f"  OUT/depth (as reconstructed)          {r['coverage']:.4f}  {r['spill']:.4f}  "
+              f"{100 * r['median_abs_error_m']:6.2f}    {100 * r['p90_abs_error_m']:6.2f}")
+    print(json.dumps(summary))
+    return 0
+
+
 def _fmt(d: dict, keys) -> str:
     return "  ".join(f"{k} {d[k]:.4f}" for k in keys)
 
@@ -103,7 +338,19 @@ def main(argv=None) -> int:
     ap.add_argument("--dropout", type=float, default=0.15)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=3, help="timing repetitions per frame")
+    ap.add_argument("--from-out", type=Path, metavar="OUT",
+                    help="use the real lines of this reconstruction of --rec (see above)")
+    ap.add_argument("--densify-kw", help="(--from-out) JSON of extra densify keywords")
+    ap.add_argument("--methods", help="(--from-out) comma-separated interpolators (default all)")
+    ap.add_argument("--max-frames", type=int, help="(--from-out) only the first VIS frames")
+    ap.add_argument("--no-evidence", dest="evidence", action="store_false",
+                    help="(--from-out) do not give the silhouette the unidentified lines")
+    ap.add_argument("--candidates", choices=("none", "out", "truth"), default="out",
+                    help="(--from-out) resolve unidentified segments against the planes of the "
+                         "reconstruction (out), of the truth, or not (none)")
     args = ap.parse_args(argv)
+    if args.from_out is not None:
+        return main_from_out(args)
 
     tmp = None
     rec_path = args.rec

@@ -34,19 +34,28 @@ and ``membrane`` have the lowest 90th-percentile error, ``rowwise`` is about twi
 
 Before interpolating, a robust filter (:func:`filter_lines`) drops samples that disagree with
 the median of their own line (the samples above and below them) by more than ``outlier_m``.
+
+Real IR stages leave many lines unidentified (on the simulated walk about 40 % of the line
+pixels found). Given as ``candidates`` (:func:`irdepth.project.project_candidates_to_vis`: each
+unidentified segment under every known plane of its polarity), :func:`densify` keeps, round by
+round, the hypothesis of a segment that lies on the dense surface near the samples
+(:func:`resolve_candidates`) and interpolates again. Silhouette regions that no sample reaches
+take the depth of the nearest filled pixel within ``orphan_reach_lines`` line spacings
+(:func:`fill_orphans`).
 """
 from __future__ import annotations
 
 from typing import Callable
 
+import cv2
 import numba
 import numpy as np
 
 from irdepth.errors import InputError
-from irdepth.project import line_spacing_px
+from irdepth.project import LineCandidates, line_spacing_px
 
 __all__ = ["densify", "DENSIFY_METHODS", "DEFAULT_METHOD", "densify_rowwise", "densify_membrane",
-           "densify_guided", "filter_lines"]
+           "densify_guided", "filter_lines", "resolve_candidates", "fill_orphans"]
 
 DEFAULT_METHOD = "guided"
 """The interpolator :func:`densify` uses when given the colour frame (``membrane`` without it)."""
@@ -362,6 +371,143 @@ def filter_lines(sparse_depth_m: np.ndarray, *, outlier_m: float = 0.05,
     r, c = np.nonzero(z > 0)
     return _line_filter_kernel(z, r, c, int(window_rows), int(window_cols), float(outlier_m),
                                int(min_samples), float(smooth_m or 0.0))
+
+
+def resolve_candidates(dense_m: np.ndarray, mask: np.ndarray, candidates: LineCandidates, *,
+                       tol_m: float = 0.03, margin_m: float = 0.05, min_pixels: int = 5,
+                       min_fraction: float = 0.5, exclude: np.ndarray | None = None,
+                       reliable: np.ndarray | None = None) -> np.ndarray:
+    """Which hypotheses of unidentified segments lie on the dense surface: one per segment at most.
+
+    Each hypothesis (a segment under one candidate plane, :class:`irdepth.project.LineCandidates`)
+    is scored by the median of |z − D(v, u)| over its entries that land on a silhouette pixel
+    with depth, D the dense depth from the identified lines. A segment takes its best-scoring
+    hypothesis if that median is at most ``tol_m``, the next best (of the hypotheses with enough
+    entries) scores at least ``margin_m`` worse, and the best has at least ``min_pixels``
+    entries and ``min_fraction`` of the segment's pixels on such pixels. Candidate planes of
+    one polarity are a stripe period apart (about 20–30 cm in depth at 2–3 m), so a segment on
+    the surface the identified lines give picks its plane unambiguously; one on a surface that
+    they do not give (a limb in front of a hole's filled depth) scores badly under every plane
+    and is left out.
+
+    Parameters
+    ----------
+    dense_m : ndarray (H, W)
+        Dense depth (the first pass), metres, 0 = none.
+    mask : ndarray (H, W) bool
+        The silhouette.
+    candidates : LineCandidates
+        In the same pixel frame as ``dense_m``.
+    tol_m, margin_m : float, default 0.03, 0.05
+        Acceptance and ambiguity thresholds, metres.
+    min_pixels : int, default 5
+        Fewest scored entries of an accepted hypothesis.
+    min_fraction : float, default 0.5
+        Smallest fraction of the segment's pixels scored.
+    exclude : ndarray (S,) bool, optional
+        Segments not to resolve (accepted in an earlier round).
+    reliable : ndarray (H, W) bool, optional
+        Pixels where ``dense_m`` is trusted (near a sample); entries elsewhere are not scored.
+
+    Returns
+    -------
+    ndarray (n_hypotheses,) bool
+        The accepted hypotheses.
+    """
+    c = candidates
+    acc = np.zeros(c.n_hypotheses, bool)
+    if c.n_hypotheses == 0 or len(c.z_m) == 0:
+        return acc
+    d = np.asarray(dense_m)
+    on = np.asarray(mask, bool)[c.v, c.u] & (d[c.v, c.u] > 0)
+    if reliable is not None:
+        on &= np.asarray(reliable, bool)[c.v, c.u]
+    if exclude is not None:
+        on &= ~np.asarray(exclude, bool)[c.segment]
+    if not on.any():
+        return acc
+    hyp, seg = c.hypothesis[on], c.segment[on]
+    res = np.abs(c.z_m[on] - d[c.v[on], c.u[on]])
+    order = np.lexsort((res, hyp))
+    hyp, seg, res = hyp[order], seg[order], res[order]
+    n = np.bincount(hyp, minlength=c.n_hypotheses)
+    start = np.concatenate([[0], np.cumsum(n)[:-1]])
+    has = np.flatnonzero(n > 0)
+    med = np.full(c.n_hypotheses, np.inf)
+    med[has] = res[start[has] + (n[has] - 1) // 2]
+    seg_of = np.full(c.n_hypotheses, -1, np.int64)
+    seg_of[hyp] = seg
+    need = np.maximum(int(min_pixels), np.ceil(min_fraction * c.segment_pixels[np.maximum(seg_of, 0)]))
+    ok = (n >= need) & (seg_of >= 0)
+    cand = np.flatnonzero(ok)
+    if len(cand) == 0:
+        return acc
+    o = np.lexsort((med[cand], seg_of[cand]))
+    cand = cand[o]
+    sg = seg_of[cand]
+    first = np.ones(len(cand), bool)
+    first[1:] = sg[1:] != sg[:-1]
+    best = cand[first]
+    idx_first = np.flatnonzero(first)
+    second_med = np.full(len(best), np.inf)
+    has2 = (idx_first + 1 < len(cand))
+    has2[has2] &= sg[idx_first[has2] + 1] == sg[idx_first[has2]]
+    second_med[has2] = med[cand[idx_first[has2] + 1]]
+    good = (med[best] <= tol_m) & (second_med - med[best] >= margin_m)
+    acc[best[good]] = True
+    return acc
+
+
+def fill_orphans(depth_m: np.ndarray, mask: np.ndarray, *, max_px: float) -> np.ndarray:
+    """Give silhouette regions without any depth the depth of the nearest filled pixel.
+
+    A connected region of the silhouette that holds no depth (a forearm that no identified
+    line crosses, cut off from the upper arm by a thin gap of the silhouette) takes, as a
+    whole, the depth of the filled pixel nearest to it if that is at most ``max_px`` pixels
+    away — where it attaches to the body —; farther regions stay empty.
+
+    Parameters
+    ----------
+    depth_m : ndarray (H, W)
+        Dense depth, 0 = none.
+    mask : ndarray (H, W) bool
+    max_px : float
+        Largest distance from a region to the filled pixel it borrows from, pixels.
+
+    Returns
+    -------
+    ndarray (H, W), the dtype of ``depth_m``
+    """
+    d = np.asarray(depth_m)
+    m = np.asarray(mask, bool)
+    empty = m & ~(d > 0)
+    if not empty.any() or not (d > 0).any():
+        return d
+    n, lab = cv2.connectedComponents(m.astype(np.uint8), connectivity=8)
+    filled_lab = np.bincount(lab[d > 0], minlength=n) > 0
+    orphan = ~filled_lab
+    orphan[0] = False
+    if not orphan.any():
+        return d
+    dist, near = cv2.distanceTransformWithLabels((~(d > 0)).astype(np.uint8), cv2.DIST_L2, 5,
+                                                 labelType=cv2.DIST_LABEL_PIXEL)
+    # The filled pixel each label of the transform stands for
+    fy, fx = np.nonzero(~((~(d > 0)).astype(np.uint8).astype(bool)))
+    src = np.zeros(int(near.max()) + 1, np.int64)
+    # labels are numbered in row-major scan order of the zero (filled) pixels
+    src[1:len(fy) + 1] = np.arange(len(fy))
+    out = d.copy()
+    ys, xs = np.nonzero(orphan[lab])
+    lb = lab[ys, xs]
+    for r in np.unique(lb):
+        sel = lb == r
+        i = np.argmin(dist[ys[sel], xs[sel]])
+        y, x = ys[sel][i], xs[sel][i]
+        if dist[y, x] > max_px:
+            continue
+        k = src[near[y, x]]
+        out[ys[sel], xs[sel]] = d[fy[k], fx[k]]
+    return out
 
 
 def _nearest_fill(filled: np.ndarray, mask: np.ndarray, max_iter: int) -> np.ndarray:
@@ -704,7 +850,12 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
             rgb: np.ndarray | None = None, confidence: np.ndarray | None = None,
             focal_px: float | None = None, min_confidence: float = 0.0,
             outlier_m: float | None = 0.05, smooth_m: float | None = None,
-            **kw) -> np.ndarray:
+            candidates: LineCandidates | None = None, candidate_rounds: int = 6,
+            candidate_tol_m: float = 0.03, candidate_margin_m: float = 0.05,
+            candidate_min_pixels: int = 5, candidate_min_fraction: float = 0.5,
+            candidate_confidence: float = 0.5, candidate_reach_lines: float | None = 1.5,
+            orphan_reach_lines: float | None = 6.0,
+            return_details: bool = False, **kw):
     """Dense depth inside the silhouette from sparse projected depth (paper Section IV).
 
     Parameters
@@ -735,6 +886,22 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
         … and samples within this of that median are averaged along the line, metres; None
         keeps them as they are (averaging blurs a line's depth near its ends and measured
         worse on the simulated sequences; the membrane methods smooth noise instead).
+    candidates : LineCandidates, optional
+        Unidentified segments under every candidate plane
+        (:func:`irdepth.project.project_candidates_to_vis`). After a first interpolation, up to
+        ``candidate_rounds`` (default 6) times: :func:`resolve_candidates` accepts hypotheses
+        (``candidate_tol_m`` 0.03 m, ``candidate_margin_m`` 0.05 m, ``candidate_min_pixels``
+        5, ``candidate_min_fraction`` 0.5), scoring only entries within
+        ``candidate_reach_lines`` (default 1.5; None: everywhere) line spacings of a sample —
+        the interpolation is trusted near samples only —; the accepted entries join the
+        samples (an existing sample keeps its pixel) with confidence ``candidate_confidence``
+        (default 0.5), and the interpolation is repeated.
+    orphan_reach_lines : float or None, default 6.0
+        Silhouette regions without any depth take the depth of the nearest filled pixel if it
+        is at most this many line spacings away (:func:`fill_orphans`); None: they stay empty.
+    return_details : bool, default False
+        Also return a dict: ``samples`` (H, W), the samples interpolated (filtered, candidates
+        added), and ``accepted_hypotheses``.
     **kw
         Tuning parameters of the chosen interpolator (see its function).
 
@@ -742,7 +909,7 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
     -------
     ndarray (H, W) float32
         Depth z of the VIS camera in metres inside the silhouette, 0 outside and where no
-        depth could be given (a region without any sample).
+        depth could be given (a region without any sample and none within reach).
 
     Raises
     ------
@@ -768,11 +935,13 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
     d, m = _check(sparse_depth_m, mask, rgb, confidence)
     h, w = m.shape
     out = np.zeros((h, w), np.float32)
+    details = {"samples": np.zeros((h, w), np.float32)}
+    done = (lambda: (out, details)) if return_details else (lambda: out)
     # Work on the mask's bounding box grown by a pixel, so that a run reaching the crop's edge
     # is one reaching the image border
     rows_any, cols_any = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
     if len(rows_any) == 0:
-        return out
+        return done()
     box = (slice(max(rows_any[0] - 1, 0), min(rows_any[-1] + 2, h)),
            slice(max(cols_any[0] - 1, 0), min(cols_any[-1] + 2, w)))
     mc = m[box]
@@ -781,10 +950,45 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
     if confidence is not None and min_confidence > 0:
         zc = np.where(np.asarray(confidence)[box] >= min_confidence, zc, 0.0)
     if not (zc > 0).any():
-        return out
+        return done()
     if outlier_m is not None:
         zc = filter_lines(zc, outlier_m=outlier_m, smooth_m=smooth_m)
-    out[box] = fn(zc, mc, rgb=None if rgb is None else np.asarray(rgb)[box],
-                  confidence=None if confidence is None else np.asarray(confidence)[box],
-                  focal_px=focal_px, **kw)
-    return out
+    rgb_c = None if rgb is None else np.asarray(rgb)[box]
+    conf_c = None if confidence is None else np.asarray(confidence, np.float64)[box]
+    res = fn(zc, mc, rgb=rgb_c, confidence=conf_c, focal_px=focal_px, **kw)
+    n_acc = 0
+    if candidates is not None and candidates.n_hypotheses and candidate_rounds > 0:
+        cands = candidates.shifted(box[0].start, box[1].start, mc.shape)
+        done_seg = np.zeros(len(cands.segment_pixels), bool)
+        reach = None
+        if candidate_reach_lines is not None:
+            reach = candidate_reach_lines * line_spacing_px(zc)
+        for _ in range(int(candidate_rounds)):
+            rel = None
+            if reach is not None:
+                rel = cv2.distanceTransform((zc <= 0).astype(np.uint8), cv2.DIST_L2, 3) <= reach
+            acc = resolve_candidates(res, mc, cands, tol_m=candidate_tol_m,
+                                     margin_m=candidate_margin_m,
+                                     min_pixels=candidate_min_pixels,
+                                     min_fraction=candidate_min_fraction, exclude=done_seg,
+                                     reliable=rel)
+            e = acc[cands.hypothesis] & mc[cands.v, cands.u]
+            e &= zc[cands.v, cands.u] <= 0  # an identified sample keeps its pixel
+            if not e.any():
+                break
+            n_acc += int(acc.sum())
+            done_seg[cands.segment[e]] = True
+            buf = np.full(zc.shape, np.inf)
+            np.minimum.at(buf, (cands.v[e], cands.u[e]), cands.z_m[e])
+            new = np.isfinite(buf)
+            zc = np.where(new, buf, zc)
+            if conf_c is None:
+                conf_c = np.where(zc > 0, 1.0, 0.0)
+            conf_c = np.where(new, float(candidate_confidence), conf_c)
+            res = fn(zc, mc, rgb=rgb_c, confidence=conf_c, focal_px=focal_px, **kw)
+    if orphan_reach_lines is not None and orphan_reach_lines > 0:
+        res = fill_orphans(res, mc, max_px=orphan_reach_lines * line_spacing_px(zc))
+    details["samples"][box] = zc
+    details["accepted_hypotheses"] = n_acc
+    out[box] = res
+    return done()

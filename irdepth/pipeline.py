@@ -33,7 +33,7 @@ from irdepth.hline import hline_candidates, locate_hline
 from irdepth.identify import FrameLines, IdentifyConfig, Identifier, frame_counts, line_depth_m, sparse_depth_image
 from irdepth.hplane import hline_depth_m
 from irdepth.output import OutputWriter
-from irdepth.project import project_lines_to_vis
+from irdepth.project import project_candidates_to_vis, project_lines_to_vis
 from irdepth.recording import Recording
 from irdepth.silhouette import background_model, ir_silhouette
 from irdepth.vis_silhouette import vis_background, vis_silhouette
@@ -54,6 +54,13 @@ class ReconstructConfig:
     """Interpolator of :func:`irdepth.densify.densify` (None: its default)."""
     remove_shadow: bool = True
     """Remove the subject's cast shadow from the VIS silhouette."""
+    line_evidence: bool = True
+    """Unidentified V-line pixels (projected at the frame's median line depth) count as
+    evidence of the subject in the VIS silhouette."""
+    resolve_candidates: bool = True
+    """Give the dense stage every catalogue plane of each unidentified V-line as a hypothesis;
+    it keeps the one that lies on the surface the identified lines give
+    (:func:`irdepth.densify.resolve_candidates`)."""
     ply: bool = False
     """Write a coloured point cloud per VIS frame."""
     preview: bool = True
@@ -104,6 +111,31 @@ def _line_samples(fl: FrameLines, z: np.ndarray, rig, silhouette: np.ndarray | N
         conf.append(np.full(len(hc), 0.8, np.float32))
     return (np.concatenate(rows).astype(np.float64), np.concatenate(cols).astype(np.float64),
             np.concatenate(depth), np.concatenate(conf).astype(np.float32))
+
+
+def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identifier, rig,
+                         config: ReconstructConfig):
+    """The unidentified V-line pixels for the VIS stage: as silhouette evidence (at the frame's
+    median line depth) and as plane hypotheses (every trusted catalogue plane of the line's
+    polarity). (None, None) where switched off or where there is nothing to give."""
+    un = ~np.isfinite(fl.alpha)
+    if vl.n_segments == 0 or not un.any() or not (config.line_evidence or config.resolve_candidates):
+        return None, None
+    seg = vl.segment_of_pixel
+    pix = un[seg]
+    if not pix.any():
+        return None, None
+    extra = cands = None
+    if config.line_evidence and len(depth_m):
+        z0 = np.full(int(pix.sum()), float(np.median(depth_m)))
+        extra, _ = project_lines_to_vis(vl.row[pix], vl.col_px[pix], z0, rig)
+    if config.resolve_candidates and ident.catalogue is not None:
+        planes = {p: ident.catalogue.trusted(p) for p in (1, -1)}
+        if any(len(v) for v in planes.values()):
+            ids, segn = np.unique(seg[pix], return_inverse=True)
+            cands = project_candidates_to_vis(vl.row[pix], vl.col_px[pix], segn, vl.polarity[ids],
+                                              planes, rig)
+    return extra, cands
 
 
 def depth_colormap(depth_m: np.ndarray, z_range: tuple[float, float] | None = None) -> np.ndarray:
@@ -185,11 +217,14 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                 rgb = rec.vis_frame(k)
             with timer("project"):
                 sp, spc = project_lines_to_vis(rows, cols, depth, rig, confidence=conf)
+                extra, cands = _unidentified_to_vis(fl, vl, depth, ident, rig, config)
             with timer("vis_silhouette"):
-                vmask = vis_silhouette(rgb, bg_vis, sparse_depth_m=sp, remove_shadow=config.remove_shadow)
+                vmask = vis_silhouette(rgb, bg_vis, sparse_depth_m=sp, remove_shadow=config.remove_shadow,
+                                       extra_evidence=extra)
             with timer("densify"):
                 kw = {} if config.densify_method is None else {"method": config.densify_method}
-                dense = densify(sp, vmask, rgb=rgb, confidence=spc, focal_px=rig.vis_camera.fx_px, **kw)
+                dense = densify(sp, vmask, rgb=rgb, confidence=spc, focal_px=rig.vis_camera.fx_px,
+                                candidates=cands, **kw)
             with timer("write"):
                 out.write_depth(k, dense)
                 out.write_vis_mask(k, vmask)

@@ -11,10 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from dataclasses import dataclass
+from typing import Mapping
+
 from irdepth.errors import InputError
 from irdepth.rig import Rig
 
-__all__ = ["project_lines_to_vis", "project_points_to_vis", "line_spacing_px"]
+__all__ = ["project_lines_to_vis", "project_points_to_vis", "line_spacing_px",
+           "LineCandidates", "project_candidates_to_vis"]
 
 
 def _as_1d(name: str, a, n: int | None = None) -> np.ndarray:
@@ -154,3 +158,131 @@ def line_spacing_px(sparse_depth_m: np.ndarray, *, default_px: float = 8.0) -> f
     gaps = (c[1:] - c[:-1])[same]
     gaps = gaps[gaps > 1]
     return float(np.median(gaps)) if len(gaps) >= 10 else float(default_px)
+
+
+@dataclass(frozen=True)
+class LineCandidates:
+    """Unidentified line segments with every depth they could have, projected into the VIS frame.
+
+    One entry per (line pixel, candidate plane) that lands inside the VIS image in front of the
+    camera; the entries of one segment and one candidate plane form a *hypothesis* that
+    :func:`irdepth.densify.densify` accepts or rejects as a whole.
+    """
+
+    segment: np.ndarray
+    """(M,) int64, the segment of the entry (the caller's segment index)."""
+    hypothesis: np.ndarray
+    """(M,) int64, a number per (segment, candidate plane), 0 … n_hypotheses − 1."""
+    u: np.ndarray
+    """(M,) int64, VIS column (nearest pixel)."""
+    v: np.ndarray
+    """(M,) int64, VIS row."""
+    z_m: np.ndarray
+    """(M,) float64, depth along the VIS camera's axis, metres."""
+    n_hypotheses: int
+    """Number of hypotheses."""
+    segment_pixels: np.ndarray
+    """(S,) int64, line pixels per segment (before clipping to the VIS image)."""
+
+    @classmethod
+    def empty(cls) -> "LineCandidates":
+        e = np.zeros(0, np.int64)
+        return cls(e, e, e, e, np.zeros(0), 0, e)
+
+    def shifted(self, dv: int, du: int, shape: tuple[int, int]) -> "LineCandidates":
+        """The entries in a crop whose origin is (dv, du) of shape (h, w); outside dropped."""
+        u, v = self.u - du, self.v - dv
+        ok = (u >= 0) & (u < shape[1]) & (v >= 0) & (v < shape[0])
+        return LineCandidates(self.segment[ok], self.hypothesis[ok], u[ok], v[ok], self.z_m[ok],
+                              self.n_hypotheses, self.segment_pixels)
+
+
+def project_candidates_to_vis(rows, cols_px, segment, polarity, planes: Mapping[int, np.ndarray],
+                              rig: Rig, *, min_depth_m: float = 0.3,
+                              max_depth_m: float = 15.0) -> LineCandidates:
+    """Every depth an unidentified V-line could have, projected into the VIS frame.
+
+    A V-line segment whose plane the IR stage could not identify is still a line of the known
+    stripe-edge planes: under each candidate plane α of its polarity its pixels have depth
+    z = Sx / (vx/vz + α) (Eq. 6). Each (segment, plane) pair is a hypothesis; its pixels are
+    moved into the VIS frame as :func:`project_lines_to_vis` moves identified ones. The dense
+    stage keeps the hypothesis that lies on the surface the identified lines give
+    (:func:`irdepth.densify.densify`, ``candidates=``).
+
+    Parameters
+    ----------
+    rows, cols_px : array_like (N,)
+        IR row and sub-pixel column of each pixel of the unidentified segments.
+    segment : array_like (N,) int
+        Segment index of each pixel, 0 … S − 1.
+    polarity : array_like (S,) int
+        Polarity (+1 / −1) of each segment.
+    planes : mapping {+1: array, −1: array}
+        α of the known planes of each polarity (e.g. the identification's catalogue); a
+        polarity that is missing or empty gives its segments no candidates.
+    rig : Rig
+        ``rig.sx_m``, the IR camera's rays, the VIS camera.
+    min_depth_m, max_depth_m : float, default 0.3, 15.0
+        Candidate depths outside this range (IR z, metres) are dropped.
+
+    Returns
+    -------
+    LineCandidates
+
+    Raises
+    ------
+    InputError
+        If the arrays' shapes disagree or a segment index is out of range.
+    """
+    rows_a = _as_1d("rows", rows)
+    n = len(rows_a)
+    cols_a = _as_1d("cols_px", cols_px, n)
+    seg = np.asarray(segment, np.int64)
+    pol = np.asarray(polarity, np.int64)
+    if seg.shape != (n,):
+        raise InputError(f"project_candidates_to_vis: segment has shape {seg.shape}, expected "
+                         f"({n},)")
+    if pol.ndim != 1:
+        raise InputError(f"project_candidates_to_vis: polarity must be one-dimensional, got "
+                         f"shape {pol.shape}")
+    n_seg = len(pol)
+    if n and (seg.min() < 0 or seg.max() >= n_seg):
+        raise InputError(f"project_candidates_to_vis: segment indices must lie in 0…{n_seg - 1}")
+    counts = np.bincount(seg, minlength=n_seg) if n else np.zeros(n_seg, np.int64)
+    ok = np.isfinite(rows_a) & np.isfinite(cols_a)
+    if not ok.any() or n_seg == 0:
+        return LineCandidates.empty()
+    rows_a, cols_a, seg = rows_a[ok], cols_a[ok], seg[ok]
+    vx = rig.ir_camera.pixel_to_ray(np.stack([cols_a, rows_a], axis=-1))[:, 0]
+    pix_pol = np.where(pol[seg] > 0, 1, -1)
+    parts = []
+    hyp_base = 0
+    for p in (1, -1):
+        alphas = np.sort(np.asarray(planes.get(p, ()), np.float64).ravel())
+        alphas = alphas[np.isfinite(alphas)]
+        sel = np.flatnonzero(pix_pol == p)
+        if len(alphas) == 0 or len(sel) == 0:
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = rig.sx_m / (vx[sel, None] + alphas[None, :])           # (n_p, K)
+        good = np.isfinite(z) & (z >= min_depth_m) & (z <= max_depth_m)
+        pi, ki = np.nonzero(good)
+        parts.append((sel[pi], seg[sel[pi]] * len(alphas) + ki + hyp_base, z[pi, ki]))
+        hyp_base += n_seg * len(alphas)
+    if not parts:
+        return LineCandidates.empty()
+    idx = np.concatenate([a for a, _, _ in parts])
+    hyp = np.concatenate([b for _, b, _ in parts])
+    z_ir = np.concatenate([c for _, _, c in parts])
+    uv, zv = project_points_to_vis(rows_a[idx], cols_a[idx], z_ir, rig)
+    vc = rig.vis_camera
+    with np.errstate(invalid="ignore"):
+        ui, vi = np.rint(uv[:, 0]), np.rint(uv[:, 1])
+        inside = (zv > 0) & (ui >= 0) & (ui < vc.width_px) & (vi >= 0) & (vi < vc.height_px)
+    hyp = hyp[inside]
+    # Renumber the hypotheses that have entries 0 … n − 1
+    uniq, hyp_n = np.unique(hyp, return_inverse=True)
+    return LineCandidates(segment=seg[idx[inside]].astype(np.int64), hypothesis=hyp_n.astype(np.int64),
+                          u=ui[inside].astype(np.int64), v=vi[inside].astype(np.int64),
+                          z_m=zv[inside].astype(np.float64), n_hypotheses=int(len(uniq)),
+                          segment_pixels=counts.astype(np.int64))

@@ -302,6 +302,7 @@ def _fill_holes_box(mask: np.ndarray, max_hole_px: int, evidence: np.ndarray | N
 
 def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
                    sparse_depth_m: np.ndarray | None = None,
+                   extra_evidence: np.ndarray | None = None,
                    remove_shadow: bool = True,
                    diff_sigmas: float = 5.0,
                    diff_min_dn: float = 6.0,
@@ -321,6 +322,7 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
                    grow_max_dist_dn: float = 20.0,
                    max_hole_frac: float = 2e-4,
                    evidence_min_rows: int = 3,
+                   extra_min_rows: int = 8,
                    return_details: bool = False):
     """Foreground silhouette of a VIS frame, the subject's cast shadow removed.
 
@@ -335,6 +337,13 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
         0 = none. Only points on the IR foreground should be in it (V-lines are clipped to the
         IR silhouette; clip the H-line there too). Without it, every shadow candidate is removed
         (dark clothing with it); with it, shadow candidates near the lines are kept.
+    extra_evidence : ndarray (H, W), optional
+        More IR evidence of the subject without a trusted depth, non-zero where a pixel of a
+        V-line that the IR stage found but could not identify lands (projected at a rough
+        depth, e.g. the frame's median line depth: a line is on the subject whatever its
+        plane). It joins the evidence of ``sparse_depth_m`` (vertical runs only) for the IR
+        support and the hole filling; a limb whose lines were not identified keeps its dark
+        clothing.
     remove_shadow : bool, default True
         Apply the shadow model. False gives plain differencing (shadow included).
     diff_sigmas : float, default 5.0
@@ -382,6 +391,9 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
     evidence_min_rows : int, default 3
         Only samples in vertical runs at least this long (the V-lines) count as IR evidence;
         an H-line crossing the background, one or two pixels high, does not.
+    extra_min_rows : int, default 8
+        … and of ``extra_evidence`` only vertical runs at least this long (a short piece
+        found at a contour is no stripe edge).
     return_details : bool, default False
         Also return a dict of the intermediate masks (``changed``; with ``remove_shadow`` also
         ``shadow_candidate``, ``support`` and ``removed``) for inspection and measurement.
@@ -431,6 +443,12 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
     # IR evidence: the V-lines only, vertical runs of at least evidence_min_rows samples. A
     # laser line drawn across the background (a one-pixel-high horizontal streak) is none.
     evidence = _vertical_evidence(sparse_depth_m, evidence_min_rows)
+    if extra_evidence is not None:
+        if np.shape(extra_evidence) != model.shape:
+            raise InputError(f"vis_silhouette: extra_evidence of shape {np.shape(extra_evidence)} "
+                             f"does not match the frame's {model.shape}")
+        ex = _vertical_evidence(extra_evidence, max(evidence_min_rows, extra_min_rows))
+        evidence = ex if evidence is None else evidence | ex
     if remove_shadow:
         cand = cand.astype(bool)
         if k_med > 1:

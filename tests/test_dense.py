@@ -15,10 +15,10 @@ import cv2
 import numpy as np
 import pytest
 
-from irdepth.densify import DENSIFY_METHODS, densify, filter_lines
+from irdepth.densify import DENSIFY_METHODS, densify, filter_lines, resolve_candidates
 from irdepth.errors import InputError
 from irdepth.evaluate import dense_metrics, mask_metrics, true_line_samples
-from irdepth.project import line_spacing_px, project_lines_to_vis
+from irdepth.project import line_spacing_px, project_candidates_to_vis, project_lines_to_vis
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
 from irdepth.vis_silhouette import vis_background, vis_silhouette
@@ -351,13 +351,22 @@ def test_two_regions_keep_their_own_depth():
         assert (d[:, 25:35] == 0).all()
 
 
-def test_region_without_samples_stays_unknown():
-    mask = np.zeros((30, 60), bool)
+def test_region_without_samples_borrows_the_nearest_depth_within_reach():
+    """A silhouette region no line crosses (a forearm cut off at the elbow) takes the depth of
+    the filled pixel nearest to it, if that lies within orphan_reach_lines line spacings
+    (here 8 px); farther regions, or with the fill switched off, stay unknown."""
+    mask = np.zeros((30, 100), bool)
     mask[5:25, 5:25] = True
-    mask[5:25, 35:55] = True
-    sparse = np.zeros((30, 60), np.float32)
+    mask[5:25, 35:55] = True     # 11 px from the filled region
+    mask[5:25, 90:98] = True     # 66 px away
+    sparse = np.zeros((30, 100), np.float32)
     sparse[5:25, [8, 16]] = 2.0
-    d = densify(sparse, mask, method="guided", rgb=np.zeros((30, 60, 3), np.uint8))
+    sparse[5:25, 24] = 2.2       # the outermost sample, nearest to the orphan
+    rgb = np.zeros((30, 100, 3), np.uint8)
+    d = densify(sparse, mask, method="guided", rgb=rgb, orphan_reach_lines=4.0)
+    assert np.allclose(d[5:25, 35:55], 2.2, atol=1e-6)
+    assert (d[5:25, 90:98] == 0).all()
+    d = densify(sparse, mask, method="guided", rgb=rgb, orphan_reach_lines=None)
     assert (d[5:25, 35:55] == 0).all() and (d[5:25, 5:25] > 0).all()
 
 
@@ -400,3 +409,138 @@ def test_empty_inputs_give_zeros(method):
     for sparse, mask in cases:
         d = densify(sparse, mask, method=method, rgb=rgb[:sparse.shape[0], :sparse.shape[1]])
         assert d.shape == sparse.shape and d.dtype == np.float32 and not d.any()
+
+
+# ----------------------------------------------------------------------------------------------
+# Unidentified lines: candidate planes resolved against the dense surface
+# ----------------------------------------------------------------------------------------------
+
+def _plane_scene(rig, z_of_row, alphas, rows):
+    """Pixels where the stripe-edge planes x = Sx − α·z (Eq. 3) cross a surface of depth
+    z_of_row(row) (fronto-parallel per row): rows, cols_px, depth_m, plane index."""
+    out_r, out_c, out_z, out_k = [], [], [], []
+    fy, cy = rig.ir_camera.fy_px, rig.ir_camera.cy_px
+    for k, a in enumerate(alphas):
+        for r in rows:
+            z = z_of_row(r)
+            p = np.array([[rig.sx_m - a * z, (r - cy) / fy * z, z]])
+            u, v = rig.ir_camera.project(p)[0]
+            if 0 <= u < rig.ir_camera.width_px:
+                out_r.append(v), out_c.append(u), out_z.append(z), out_k.append(k)
+    return (np.array(out_r), np.array(out_c), np.array(out_z), np.array(out_k))
+
+
+def _candidate_case(offset_m=0.0):
+    """A plane at 2.5 m seen by 12 lines of one polarity; the even ones identified, the odd ones
+    not (and, with offset_m, the odd ones lie on a surface offset_m in front)."""
+    rig = default_rig(160, 120)
+    # α of consecutive same-polarity planes: one stripe period (16 px) at 2.5 m apart
+    step = 16 / rig.ir_camera.fx_px
+    alphas = rig.sx_m / 2.5 + step * (np.arange(12) - 6.0) - 0.01
+    rows = np.arange(20, 100)
+    r, c, z, k = _plane_scene(rig, lambda _: 2.5, alphas, rows)
+    ident = k % 2 == 0
+    ru, cu, ku = r[~ident], c[~ident], k[~ident]
+    if offset_m:
+        ru, cu, zu, ku = _plane_scene(rig, lambda _: 2.5 - offset_m, alphas[1::2], rows)
+        ku = 2 * ku + 1
+    seg = np.searchsorted(np.unique(ku), ku)
+    cands = project_candidates_to_vis(ru, cu, seg, np.ones(seg.max() + 1, int),
+                                      {1: alphas, -1: np.zeros(0)}, rig)
+    sparse, _ = project_lines_to_vis(r[ident], c[ident], z[ident], rig)
+    mask = np.zeros(sparse.shape, bool)
+    mask[20:100, :] = True
+    mask &= (np.arange(160) >= np.flatnonzero(sparse.any(0)).min() - 2) & \
+            (np.arange(160) <= np.flatnonzero(sparse.any(0)).max() + 2)
+    return rig, sparse, mask, cands
+
+
+def test_unidentified_lines_on_the_surface_get_their_plane():
+    """Every unidentified line between identified ones on their surface is resolved to its true
+    plane: its samples join with the true depth (2.5 m, the VIS z of a fronto-parallel plane).
+    Of the 5 unidentified lines in view, the outermost lies beyond the silhouette (which ends
+    2 px past the outermost identified line) and has nothing to be scored against."""
+    rig, sparse, mask, cands = _candidate_case()
+    assert cands.n_hypotheses > 5 * len(cands.segment_pixels)   # many planes per segment
+    d, det = densify(sparse, mask, method="rowwise", return_details=True, candidates=cands)
+    added = (det["samples"] > 0) & (sparse <= 0)
+    n_lines_added = len(np.unique(np.flatnonzero(added.any(0))))
+    assert len(cands.segment_pixels) == 5
+    assert det["accepted_hypotheses"] == 4
+    assert n_lines_added >= 4
+    assert np.abs(det["samples"][added] - 2.5).max() < 1e-3
+    assert np.abs(d[mask & (d > 0)] - 2.5).max() < 1e-3
+
+
+def test_unidentified_lines_off_the_surface_are_refused():
+    """Lines 12 cm in front of the surface (about half a plane step in depth) fit no candidate
+    plane within candidate_tol_m of the dense surface: none is accepted."""
+    rig, sparse, mask, cands = _candidate_case(offset_m=0.12)
+    _, det = densify(sparse, mask, method="rowwise", return_details=True, candidates=cands)
+    _, plain = densify(sparse, mask, method="rowwise", return_details=True)
+    assert det["accepted_hypotheses"] == 0
+    assert np.array_equal(det["samples"], plain["samples"])
+
+
+def test_ambiguous_hypotheses_are_refused():
+    """Two planes of one segment that fit the surface equally well: the margin test refuses."""
+    from irdepth.project import LineCandidates
+
+    dense = np.full((10, 10), 2.0)
+    mask = np.ones((10, 10), bool)
+    v = np.repeat(np.arange(10), 2)
+    u = np.tile([3, 6], 10)
+    c = LineCandidates(segment=np.zeros(20, np.int64), hypothesis=np.tile([0, 1], 10),
+                       u=u, v=v, z_m=np.where(np.tile([0, 1], 10) == 0, 2.0, 2.02),
+                       n_hypotheses=2, segment_pixels=np.array([10]))
+    assert not resolve_candidates(dense, mask, c, margin_m=0.05).any()
+    assert resolve_candidates(dense, mask, c, margin_m=0.01).tolist() == [True, False]
+
+
+def test_candidates_refuse_bad_segments():
+    rig = default_rig(64, 48)
+    with pytest.raises(InputError, match=r"segment indices must lie in 0…0"):
+        project_candidates_to_vis([10.0], [20.0], [3], [1], {1: np.array([0.1])}, rig)
+    with pytest.raises(InputError, match=r"segment has shape \(2,\), expected \(1,\)"):
+        project_candidates_to_vis([10.0], [20.0], [0, 0], [1], {1: np.array([0.1])}, rig)
+
+
+# ----------------------------------------------------------------------------------------------
+# Unidentified lines as silhouette evidence
+# ----------------------------------------------------------------------------------------------
+
+def test_unidentified_lines_keep_the_silhouette(rec, background):
+    """With half of the V-lines unidentified (every other plane), the shadow step eats the dark
+    clothing they no longer support; given as extra evidence at one rough depth (the frame's
+    median) they restore the recall without losing precision. Measured at 320×240 (5 frames):
+    recall ≈ 0.93 → 0.99, precision ≈ 0.99 both."""
+    rig = rec.rig
+    vp = rec.gt_vplanes()
+    figs = {"without": [], "with": []}
+    for k in range(rec.n_vis):
+        i = rec.ir_frame_of_vis(k)
+        rows, cols, z, alpha = true_line_samples(
+            rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"],
+            vp["polarity"], rig.my_m, rec.gt_hplane()[i],
+            stripe_lit=_gt_png(rec, "ir_stripe_lit", i), laser_lit=_gt_png(rec, "ir_laser", i),
+            mask=rec.gt_ir_mask(i))
+        planes = np.unique(alpha[np.isfinite(alpha)])
+        drop = np.isin(alpha, planes[(np.arange(len(planes)) // 2) % 2 == 1])
+        sp, _ = project_lines_to_vis(rows[~drop], cols[~drop], z[~drop], rig)
+        extra, _ = project_lines_to_vis(rows[drop], cols[drop],
+                                        np.full(int(drop.sum()), np.median(z)), rig)
+        rgb, mt = rec.vis_frame(k), rec.gt_vis_mask(k)
+        figs["without"].append(mask_metrics(vis_silhouette(rgb, background, sparse_depth_m=sp), mt))
+        figs["with"].append(mask_metrics(vis_silhouette(rgb, background, sparse_depth_m=sp,
+                                                        extra_evidence=extra), mt))
+    rec_wo = np.mean([f["recall"] for f in figs["without"]])
+    rec_w = np.mean([f["recall"] for f in figs["with"]])
+    prec_w = np.mean([f["precision"] for f in figs["with"]])
+    assert rec_w >= rec_wo + 0.02
+    assert rec_w >= 0.97 and prec_w >= 0.97
+
+
+def test_silhouette_refuses_wrong_extra_evidence(background):
+    h, w = background.shape
+    with pytest.raises(InputError, match=r"extra_evidence of shape \(3, 3\) does not match"):
+        vis_silhouette(np.zeros((h, w, 3), np.uint8), background, extra_evidence=np.zeros((3, 3)))
