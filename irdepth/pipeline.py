@@ -20,6 +20,7 @@ sweep period) is held, so a long recording costs what a short one does.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections import defaultdict, deque
 from dataclasses import dataclass, field
@@ -29,7 +30,8 @@ import numpy as np
 
 from irdepth import __version__
 from irdepth.densify import densify
-from irdepth.hline import hline_candidates, locate_hline
+from irdepth.errors import InputError
+from irdepth.hline import HEIGHT_PX, estimate_laser_height, hline_candidates, locate_hline
 from irdepth.identify import FrameLines, IdentifyConfig, Identifier, frame_counts, line_depth_m, sparse_depth_image
 from irdepth.hplane import hline_depth_m
 from irdepth.output import OutputWriter
@@ -48,8 +50,12 @@ class ReconstructConfig:
     """Live mode: use only past frames (H-line XOR with the previous frame, causal identification)."""
     identify: IdentifyConfig = field(default_factory=IdentifyConfig)
     """Identification switches and thresholds (``causal`` above overrides ``identify.causal``)."""
-    laser_height_px: float = 7.5
-    """Height of the laser band in IR pixels (exposure time × sweep speed)."""
+    laser_height_px: float | None = None
+    """Height of the laser band in IR pixels (exposure time × sweep speed); None: measured on
+    the first frames of the range (:func:`irdepth.hline.estimate_laser_height`), falling back
+    to 7.5 where no clear band is seen."""
+    laser_height_frames: int = 30
+    """IR frames the band height is measured on when it is not given."""
     densify_method: str | None = None
     """Interpolator of :func:`irdepth.densify.densify` (None: its default)."""
     remove_shadow: bool = True
@@ -111,6 +117,22 @@ def _line_samples(fl: FrameLines, z: np.ndarray, rig, silhouette: np.ndarray | N
         conf.append(np.full(len(hc), 0.8, np.float32))
     return (np.concatenate(rows).astype(np.float64), np.concatenate(cols).astype(np.float64),
             np.concatenate(depth), np.concatenate(conf).astype(np.float32))
+
+
+def _laser_height(rec: Recording, config: ReconstructConfig, start: int, stop: int
+                  ) -> tuple[float, bool]:
+    """The band height to use, and whether it was measured (config.laser_height_px None)."""
+    if config.laser_height_px is not None:
+        return float(config.laser_height_px), False
+    n = min(max(int(config.laser_height_frames), 3), stop - start)
+    if n < 3:
+        return HEIGHT_PX, False
+    try:
+        h = estimate_laser_height([rec.ir_frame(i) for i in range(start, start + n)])
+    except InputError:
+        return HEIGHT_PX, False
+    ok = np.isfinite(h) and 1.0 <= h <= 0.25 * rec.rig.ir_camera.height_px
+    return (float(h), True) if ok else (HEIGHT_PX, False)
 
 
 def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identifier, rig,
@@ -188,6 +210,11 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     with timer("background"):
         bg_ir = background_model(rec.background_ir())
         bg_vis = vis_background(rec.background_vis())
+        laser_h, laser_h_measured = _laser_height(rec, config, start, stop)
+    # Gaps the band cuts into a V-line: its height plus its blurred edges (12 rows at 7.5 px).
+    band_gap = int(math.ceil(laser_h + 4.5))
+    if icfg.bridge_gap_px == IdentifyConfig.bridge_gap_px:
+        icfg = dataclasses.replace(icfg, bridge_gap_px=band_gap)
     ident = Identifier(rig, icfg)
     per_frame: list[dict] = []
     n_vis_total = sum(1 for k in range(rec.n_vis) if start <= rec.ir_frame_of_vis(k) < stop)
@@ -259,12 +286,13 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                 kw["prev_response"] = others[0]
             if len(others) >= 2:
                 kw["next_response"] = others[1]
-            hl = locate_hline(resp, mask, height_px=config.laser_height_px, **kw)
+            hl = locate_hline(resp, mask, height_px=laser_h, **kw)
         with timer("silhouette"):
-            sil = ir_silhouette(frame, bg_ir, hline=hl)
+            sil = ir_silhouette(frame, bg_ir, hline=hl, band_height_px=laser_h)
             silhouettes[j] = sil  # held until the frame leaves the identification window
         with timer("vlines"):
-            vl = detect_vlines(frame, sil, hline=hl)
+            vl = detect_vlines(frame, sil, hline=hl, band_height_px=laser_h,
+                               band_gap_rows=band_gap)
         with timer("identify"):
             finals = ident.push(j, hl, vl, sil)
         for fl in finals:
@@ -290,7 +318,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             break
         i, frame = item
         with timer("hline"):
-            mask, resp = hline_candidates(frame, height_px=config.laser_height_px)
+            mask, resp = hline_candidates(frame, height_px=laser_h)
         recent[i] = (frame, mask, resp)
         pending.append(i)
         # Offline, frame j is ready once the frames that clean it have been read (j+1, or j+2 for
@@ -328,7 +356,8 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     summary = dict(
         irdepth_version=__version__, recording=str(rec.path), complete=True,
         ir_frames=[start, stop], n_ir=n_ir, n_vis=n_vis_done, causal=config.causal,
-        config=dataclasses.asdict(config), seconds=elapsed, ir_fps=n_ir / elapsed if elapsed > 0 else None,
+        config=dataclasses.asdict(config), laser_height_px=laser_h,
+        laser_height_measured=laser_h_measured, seconds=elapsed, ir_fps=n_ir / elapsed if elapsed > 0 else None,
         stage_ms_per_ir_frame={k: v / n_ir for k, v in timer.ms.items()},
         totals=_totals(per_frame), frames=per_frame)
     out.write_summary(summary)

@@ -122,3 +122,19 @@ def test_metrics_are_the_evaluators(offline, rec_path):
     fg = mt & (zt > 0)
     cov = ((d > 0) & fg).sum() / fg.sum()
     assert m["per_vis"][k]["coverage"] == pytest.approx(cov, abs=1e-12)
+
+
+def test_band_height_is_measured_and_used(tmp_path):
+    # A rig whose laser band is 11 px tall (not the simulator's 7.5): the pipeline measures the
+    # height on the frames and every stage uses it; given 7.5 instead, the strip's band is lost.
+    from irdepth.sim.render import SimParams
+
+    rec_p = tmp_path / "tall"
+    simulate(rec_p, scene="objects", n_frames=18, rig=default_rig(W, H), n_background=3,
+             params=SimParams(laser_height_px=11.0))
+    rec = Recording(rec_p)
+    s = reconstruct(rec, OutputWriter(tmp_path / "o"), config=ReconstructConfig(preview=False))
+    assert s["laser_height_measured"] and abs(s["laser_height_px"] - 11.0) <= 0.7, s["laser_height_px"]
+    m = evaluate_sequence(ReconstructionReader(tmp_path / "o"), rec)
+    assert m["lines"]["identified_fraction"] >= 0.8, m["lines"]
+    assert m["dense"]["coverage"] >= 0.95, m["dense"]

@@ -22,7 +22,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--keep-shadow", action="store_true", help="do not remove the cast shadow from the VIS silhouette")
     p.add_argument("--no-catalogue", action="store_true", help="switch off the learned V-plane catalogue")
     p.add_argument("--no-sweep-prediction", action="store_true", help="switch off β prediction when the strip is hidden")
-    p.add_argument("--laser-height", type=float, default=7.5, help="laser band height in IR pixels (default 7.5)")
+    p.add_argument("--laser-height", type=float, default=None,
+                   help="laser band height in IR pixels (default: measured on the first 30 frames)")
     p.add_argument("--ply", action="store_true", help="write a coloured point cloud per VIS frame (OUT/cloud/)")
     p.add_argument("--preview-video", action="store_true", help="write OUT/preview.mp4 (colour | depth)")
     p.add_argument("--overwrite", action="store_true", help="replace the outputs in a non-empty OUT")
@@ -67,7 +68,7 @@ def config_from_args(args):
 
         if args.densify not in INTERPOLATORS:
             raise InputError(f"--densify: unknown interpolator {args.densify!r}; known: {', '.join(INTERPOLATORS)}")
-    if not args.laser_height > 0:
+    if args.laser_height is not None and not args.laser_height > 0:
         raise InputError("--laser-height: must be positive")
     return ReconstructConfig(causal=args.causal, identify=ic, laser_height_px=args.laser_height,
                              densify_method=args.densify, remove_shadow=not args.keep_shadow, ply=args.ply,
