@@ -11,7 +11,12 @@ work and does not depend on other processes' load) — and the figures against g
 * V-lines: recall of true stripe-edge pixels on the foreground within 0.5 px (all of them, and
   those at least 3 px from the subject's outline), median sub-pixel error, the same on
   fronto-parallel foreground surfaces (the ``planes`` scene's board), segments that join
-  foreground and background;
+  foreground and background, and *impure* segments (``evaluate.vline_purity_metrics``: more
+  than 10 % of their pixels not on the true stripe edge that most of them follow — the pixels a
+  single plane per segment gets wrong): all of them, the *mixed* ones (that do follow a true
+  edge for most of their pixels; ``mixed_off_pixel_fraction`` is the share of all segment
+  pixels that such segments get wrong) and, apart, those on no stripe edge at all — for the
+  segments as detected and as linked (``split=False, min_relative_strength=0``, not timed);
 * silhouette: recall / precision / IoU of the true foreground, and the part of the silhouette
   that is not the subject (cast shadow, and the rest).
 
@@ -90,6 +95,11 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
     acc = {k: [] for k in ("h_found", "h_found_mask", "h_found_none", "h_true")}
     vf, vt, vt_in, vt_flat = ([], [], []), ([], [], []), ([], [], []), ([], [], [])
     mixed = dict(n_segments=0, n_mixed=0)
+    pkeys = ("n_segments", "n_pixels", "n_impure", "impure_pixels", "off_pixels", "n_no_edge",
+             "no_edge_pixels")
+    purity = {"vline_purity": dict.fromkeys(pkeys, 0),
+              "vline_purity_unsplit": dict.fromkeys(pkeys, 0)}
+    vf0 = ([], [], [])
     sil, sil_true, sil_lit = [], [], []
     n_seg = 0
     for i in range(n):
@@ -127,8 +137,17 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         acc["h_found_mask"].append(h_mask.row_px)
         acc["h_found_none"].append(h_none.row_px)
 
-        tr, tc, _, tp, on = ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"], lit,
-                                           mask=fg)
+        tr, tc, ta, tp, on = ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"], lit,
+                                            mask=fg)
+        v0 = detect_vlines(frames[i], s, hline=h, split=False,  # as linked (not timed)
+                           min_relative_strength=0.0)
+        for name, vv in (("vline_purity", v), ("vline_purity_unsplit", v0)):
+            pm = ev.vline_purity_metrics(vv.row, vv.col_px, vv.start, vv.polarity, tr, tc, tp, ta)
+            for k in pkeys:
+                purity[name][k] += pm[k]
+        for a, b in zip(vf0, (v0.row + i * (H + 1), v0.col_px,
+                              v0.polarity[v0.segment_of_pixel])):
+            a.append(b)
         tr, tc, tp = tr[on], tc[on], tp[on]
         off = i * (H + 1)  # rows of different frames must not match
         for lst, arrs in ((vf, (v.row + off, v.col_px, v.polarity[v.segment_of_pixel])),
@@ -171,6 +190,19 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
             out[name] = ev.vline_metrics(*cat, *tt) if len(tt[0]) else None
         out["vline_mixing"] = dict(mixed, mixed_fraction=mixed["n_mixed"] /
                                    max(mixed["n_segments"], 1))
+        out["vlines_unsplit"] = ev.vline_metrics(*[np.concatenate(x) for x in vf0],
+                                                 *[np.concatenate(x) for x in vt])
+        for name, pu in purity.items():
+            npx = max(pu["n_pixels"], 1)
+            # "mixed": impure segments that do follow a true edge for most of their pixels
+            out[name] = dict(pu, n_mixed=pu["n_impure"] - pu["n_no_edge"],
+                             impure_pixel_fraction=pu["impure_pixels"] / npx,
+                             mixed_pixel_fraction=(pu["impure_pixels"] - pu["no_edge_pixels"])
+                             / npx,
+                             off_pixel_fraction=pu["off_pixels"] / npx,
+                             mixed_off_pixel_fraction=(pu["off_pixels"] - pu["no_edge_pixels"])
+                             / npx,
+                             no_edge_pixel_fraction=pu["no_edge_pixels"] / npx)
         S, Tm, L = np.stack(sil), np.stack(sil_true), np.stack(sil_lit)
         out["silhouette"] = dict(ev.mask_metrics(S, Tm), **ev.silhouette_shadow_metrics(S, Tm, L))
     return out
@@ -238,11 +270,16 @@ def main(argv=None) -> int:
         if name in res:
             print(f"{name:16s} {_fmt(res[name], hk)}")
     vk = ("recall", "median_error_px", "n_true")
-    for name in ("vlines", "vlines_interior", "vlines_flat"):
+    for name in ("vlines", "vlines_unsplit", "vlines_interior", "vlines_flat"):
         if name in res:
             print(f"{name:16s} {_fmt(res[name], vk)}")
     if "vline_mixing" in res:
         print(f"{'vline_mixing':16s} {_fmt(res['vline_mixing'], ('n_segments', 'n_mixed'))}")
+        pk = ("n_segments", "n_impure", "impure_pixel_fraction", "n_mixed",
+              "mixed_pixel_fraction", "mixed_off_pixel_fraction", "n_no_edge",
+              "no_edge_pixel_fraction")
+        for name in ("vline_purity_unsplit", "vline_purity"):
+            print(f"{name:16s} {_fmt(res[name], pk)}")
         sk = ("recall", "precision", "iou", "shadow_fraction", "other_fraction")
         print(f"{'silhouette':16s} {_fmt(res['silhouette'], sk)}")
     print(json.dumps(res))

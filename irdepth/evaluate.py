@@ -593,3 +593,90 @@ def silhouette_shadow_metrics(mask: np.ndarray, true_mask: np.ndarray,
                 shadow_fraction=shadow / n if n else 0.0,
                 other_fraction=other / n if n else 0.0,
                 shadow_to_subject=shadow / nt if nt else float("nan"))
+
+
+def vline_purity_metrics(rows, cols_px, start, polarity, true_rows, true_cols, true_pol,
+                         true_alpha, *, tol_px: float = 1.0, max_impurity: float = 0.1) -> dict:
+    """Segments that follow one true stripe edge for part of their rows and something else after.
+
+    A segment gets one plane (one α) in the identification, so every pixel of it that is not on
+    the *same* true edge as the rest of it gets a wrong depth. Each segment pixel is matched to
+    the nearest true edge pixel of the same polarity in the same row within ``tol_px``
+    (:func:`match_row_points`); the true edge is named by the α of its plane (``true_vedges``
+    returns it per pixel: the same plane seen on two surfaces is the same edge, and Eq. 6 gives
+    both the right depth). The segment's *majority* is the α that most of its matched pixels
+    carry; its *impurity* is the fraction of its pixels that are not matched to the majority
+    (unmatched pixels — an outline, a shadow border, a miss of more than ``tol_px`` — count as
+    impure too).
+
+    Parameters
+    ----------
+    rows, cols_px, start : ndarray
+        The segments, as the fields of :class:`irdepth.types.VLines` (pixels grouped by segment,
+        ``start`` (S + 1,) the offsets).
+    polarity : ndarray (S,) int8
+        Polarity of each segment.
+    true_rows, true_cols, true_pol, true_alpha : ndarray (M,)
+        True stripe-edge pixels (:func:`true_vedges`: rows, sub-pixel columns, polarity, α); pass
+        all of them (not only the foreground's), since segments run on the background too.
+    tol_px : float, keyword-only
+        Greatest |column − true column| of a matched pixel (default 1 px).
+    max_impurity : float, keyword-only
+        A segment with a larger impurity is *impure* (default 0.1).
+
+    Returns
+    -------
+    dict
+        ``n_segments``, ``n_pixels``; ``n_impure`` segments and ``impure_fraction`` (of the
+        segments); ``impure_pixels`` (all pixels of the impure segments) and
+        ``impure_pixel_fraction`` (of all segment pixels); ``off_pixels`` (pixels of the impure
+        segments not on their majority's edge — the ones a single plane gets wrong); and
+        ``n_no_edge`` (segments with no pixel on a true edge: outlines, shadow borders; they are
+        counted as impure as well) and ``no_edge_pixels`` (their pixels). ``impurity`` (S,)
+        float64 holds each segment's impurity.
+    """
+    r = np.asarray(rows, np.int64)
+    c = np.asarray(cols_px, np.float64)
+    st = np.asarray(start, np.int64)
+    pol_s = np.asarray(polarity, np.int8)
+    n = len(st) - 1
+    empty = dict(n_segments=0, n_pixels=0, n_impure=0, impure_fraction=0.0, impure_pixels=0,
+                 impure_pixel_fraction=0.0, off_pixels=0, n_no_edge=0, no_edge_pixels=0,
+                 impurity=np.zeros(0, np.float64))
+    if n <= 0:
+        return empty
+    seg = np.repeat(np.arange(n), np.diff(st))
+    p = pol_s[seg]
+    tr = np.asarray(true_rows, np.int64)
+    tc = np.asarray(true_cols, np.float64)
+    tp = np.asarray(true_pol, np.int8)
+    _, label_t = np.unique(np.asarray(true_alpha, np.float64), return_inverse=True)
+    label = np.full(len(r), -1, np.int64)  # true edge of each segment pixel, −1 none
+    for q in (-1, 1):
+        a, b = p == q, tp == q
+        if not (a.any() and b.any()):
+            continue
+        d, j = match_row_points(r[a], c[a], tr[b], tc[b], tol_px)
+        label[a] = np.where(d <= tol_px, label_t[b][np.maximum(j, 0)], -1)
+    # Majority edge per segment: count (segment, label) pairs of the matched pixels.
+    length = np.diff(st)
+    on = label >= 0
+    best = np.zeros(n, np.int64)
+    if on.any():
+        n_lab = int(label.max()) + 1
+        pair = seg[on] * n_lab + label[on]
+        u, cnt = np.unique(pair, return_counts=True)
+        s_of = u // n_lab
+        # the largest count per segment: sort by (segment, count) and take each segment's last
+        o = np.lexsort((cnt, s_of))
+        last = np.r_[s_of[o][1:] != s_of[o][:-1], True]
+        best[s_of[o][last]] = cnt[o][last]
+    impurity = 1.0 - best / np.maximum(length, 1)
+    imp = impurity > float(max_impurity)
+    n_pix = int(length.sum())
+    imp_pix = int(length[imp].sum())
+    return dict(n_segments=int(n), n_pixels=n_pix, n_impure=int(imp.sum()),
+                impure_fraction=float(imp.mean()), impure_pixels=imp_pix,
+                impure_pixel_fraction=imp_pix / n_pix if n_pix else 0.0,
+                off_pixels=int((length - best)[imp].sum()), n_no_edge=int((best == 0).sum()),
+                no_edge_pixels=int(length[best == 0].sum()), impurity=impurity)

@@ -1,8 +1,8 @@
 """V-line detection: the stripe edges of one IR frame as line segments (paper Section III.B).
 
-Steps (:func:`edge_pixels` does 1–4 with NumPy, :func:`link_edges` 5–7; :func:`detect_vlines`
-runs 1–5 in one compiled pass over the rows that the silhouette touches, then links with the
-same compiled kernel — the two paths give the same segments):
+Steps (:func:`edge_pixels` does 1–4 with NumPy, :func:`link_edges` 5–9; :func:`detect_vlines`
+runs 1–5 in one compiled pass over the rows that the silhouette touches, then links, splits and
+filters with the same compiled kernels — the two paths give the same segments):
 
 1. **Horizontal gradient** — the difference of neighbouring columns after a [1, 2, 1]/4
    smoothing across rows, in 8-bit DN per pixel, located between the two columns. (A central
@@ -31,15 +31,51 @@ same compiled kernel — the two paths give the same segments):
    jump of the edge's contrast by more than ``max_strength_ratio`` also ends a segment. The
    open segment ends are bucketed by predicted and by last column in each row, so that a pixel
    looks only at the ends within reach.
-7. **Minimum length**: segments with fewer than ``min_length_px`` pixels are dropped.
+7. **Splitting** (numba, :func:`_split_kernel`). A segment gets one plane in the
+   identification, so a segment that follows a true stripe edge for part of its rows and then
+   something else — the subject's outline, the border of a cast shadow, another stripe edge
+   across an occlusion — gives the rest of its pixels a wrong depth. On the ``walk`` scene
+   13.6 % of the linked segments' pixels are such pixels (``evaluate.vline_purity_metrics``),
+   90 % of them at a segment's end, in runs of 2–11 rows. A stripe edge on a smooth surface is
+   a smooth curve; where the segment changes to another edge its column kinks (a shadow border
+   meets the stripes at an angle) or jumps (two edges that happen to lie within ``link_px``).
+   Before each pixel, straight lines are fitted to the ``split_window_rows`` pixels before and
+   after it (down to ``split_min_window_rows`` at the ends; pixels in the laser band, whose
+   light moves the edge, are left out of the fits); a slope change above ``max_kink`` or an
+   offset where the lines meet above ``max_jump_px`` — each widened by ``split_noise_z``
+   standard deviations of the fits, from the segment's own column noise, so that short, noisy
+   windows and a curved limb's edge are not cut — cuts the segment at the largest such score
+   within a window. Optional cuts where the median strength steps (``max_strength_step``) or
+   where the segment enters or leaves the silhouette's rim (``outline_px``) are off by
+   default: on the simulator they cut more true edge than they freed.
+8. **Minimum length**: segments with fewer than ``min_length_px`` pixels are dropped, pieces cut
+   from a longer one with fewer than ``min_piece_px``.
+9. **Weak segments**: a segment whose median strength is below ``min_relative_strength`` of the
+   strongest edge nearby (±``strength_window_px`` columns, half as many rows) is dropped: a
+   stripe edge is about as strong as its neighbours on the same surface; a shadow border,
+   texture or a piece of the outline is much weaker. The test is relative, so that the stripe
+   edges on dark clothing stay.
 
-Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480): recall of the true
-foreground stripe-edge pixels within 0.5 px 0.919 (walk), 0.928 (objects), 0.999 (planes); 0.971
-/ 0.940 / 0.999 of those ≥ 3 px from the outline. What is left is within 3 px of the outline:
-there the shading falls towards the limb, the edge's dark side can lie beyond the outline, and a
-stripe edge within a pixel of an occluding contour mixes with it (the gradient peak moves away
-from the outline by 0.2–0.4 px at 2–4 px from it); and 0.7 % of the walk's segments join a
-subject's edge to a wall edge that lines up with it inside the silhouette's rim.
+Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480; as linked → after
+steps 7–9): the pixels that segments following a true edge for most of their length get wrong
+("mixed" in the benchmark) 13.6 % → 8.4 % of all segment pixels (walk; 14.0 % → 8.6 % with the
+light on the left, Sx = −0.45 m; 13.6 % → 8.3 % with a sawtooth sweep), 3.8 % → 3.5 %
+(objects), 11.5 % → 6.8 % (occlude); the pixels of such segments 36 % → 19 % (walk), 10 % → 8 %
+(objects), 31 % → 17 % (occlude); segments joining the subject and the wall 28 → 4 of 3 440 →
+5 414 (walk). V-line recall 0.919 → 0.916 (walk), 0.928 → 0.924 (objects), 0.948 → 0.943
+(occlude); about 3 ms more per frame (walk: 4.5 → 7.7 ms, one thread). With the identification
+(``bench/bench_identify.py``'s "full" variant on its 4 s recordings, real features): gross
+line-depth errors 7.3 % → 5.4 % of the identified foreground line pixels (walk), 4.3 % → 2.6 %
+(occlude), with as many correct pixels within 2.5 %.
+
+Recall of the true foreground stripe-edge pixels within 0.5 px: 0.92 (walk), 0.93 (objects),
+0.999 (planes); 0.96 / 0.94 / 0.999 of those ≥ 3 px (along the row) from the outline. What is
+missed is mostly *found, but 0.5–1.5 px off* (walk: 74 % of the misses, three quarters of them
+within 3 px of the outline): there the shading falls towards the limb, the edge's dark side can
+lie beyond the outline, and a stripe edge within a pixel of an occluding contour mixes with it
+(the gradient peak moves away from the outline by 0.2–0.4 px at 2–4 px from it); on the
+objects, the ends of each edge where it meets the outline above and below. Edges not detected
+at all are 17 % of the misses, edges outside the silhouette 5 %, inside the laser band 2 %.
 
 Not every vertical edge is a stripe edge: the subject's outline and the border of its cast
 shadow give segments too (METHOD.md, pitfalls); the identification stage must refuse them.
@@ -372,11 +408,133 @@ def _link_kernel(rows, cols, pols, strength, row_start, inside, band, H, link_px
     return seg, n_seg
 
 
+# ----------------------------------------------------------------------------------------------
+# Splitting (compiled)
+# ----------------------------------------------------------------------------------------------
+
+@numba.njit(cache=True, nogil=True)
+def _line_fit(r, c, a, b):
+    """Least-squares column = slope·row + intercept over pixels a:b; (slope, intercept)."""
+    n = b - a
+    mr = 0.0
+    mc = 0.0
+    for i in range(a, b):
+        mr += r[i]
+        mc += c[i]
+    mr /= n
+    mc /= n
+    srr = 0.0
+    src = 0.0
+    for i in range(a, b):
+        srr += (r[i] - mr) ** 2
+        src += (r[i] - mr) * (c[i] - mc)
+    slope = src / srr if srr > 0 else 0.0
+    return slope, mc - slope * mr
+
+
+@numba.njit(cache=True, nogil=True)
+def _split_kernel(r, c, st, seg, dist, band, window, min_window, max_kink, max_jump, noise_z,
+                  log_step, outline_px):
+    """New segment id of every pixel after splitting (pixels grouped by segment, rows increasing).
+
+    A cut goes before pixel t of a segment where the straight lines fitted to the ``window``
+    pixels before and after it (fewer, down to ``min_window``, near the segment's ends) differ
+    in slope by more than ``max_kink`` or meet more than ``max_jump`` apart (both widened by
+    ``noise_z`` standard deviations of the fits), or where the median strength steps by more
+    than exp(``log_step``) — the largest such score within a window — and where the pixel
+    enters or leaves the silhouette's rim (``dist`` below ``outline_px``). Pixels in the
+    laser ``band`` ((H, W) uint8; its light moves the edge) take no part in the fits. Ids are
+    consecutive in the pixels' order.
+    """
+    n = r.shape[0]
+    H, W = band.shape
+    out = np.empty(n, np.int64)
+    score = np.zeros(n, np.float64)     # of a cut before the k-th fitted pixel
+    pos = np.empty(n, np.int64)         # the fitted pixels (not in the band)
+    rf = np.empty(n, np.float64)
+    cf = np.empty(n, np.float64)
+    sf = np.empty(n, np.float64)
+    cut = np.zeros(n, np.bool_)         # cut before pixel t
+    nid = -1
+    a = 0
+    while a < n:
+        b = a
+        while b < n and seg[b] == seg[a]:
+            b += 1
+        m = 0
+        for t in range(a, b):
+            ci = min(max(int(c[t] + 0.5), 0), W - 1)
+            cut[t] = False
+            if outline_px > 0 and t > a:
+                cj = min(max(int(c[t - 1] + 0.5), 0), W - 1)
+                cut[t] = (dist[r[t], ci] < outline_px) != (dist[r[t - 1], cj] < outline_px)
+            if band[r[t], ci] == 0:
+                pos[m] = t
+                rf[m] = r[t]
+                cf[m] = c[t]
+                sf[m] = st[t]
+                m += 1
+        # The column noise of the segment, from its second differences (robust).
+        sigma = 0.02
+        if m >= 3 and noise_z > 0:
+            d2 = np.empty(m - 2, np.float64)
+            for k in range(1, m - 1):
+                d2[k - 1] = abs(cf[k + 1] - 2.0 * cf[k] + cf[k - 1])
+            sigma = max(sigma, 1.4826 * np.median(d2) / math.sqrt(6.0))
+        # Scores of a cut before each fitted pixel
+        for k in range(m):
+            score[k] = 0.0
+        for k in range(min_window, m - min_window + 1):
+            kb = min(window, k)
+            ka = min(window, m - k)
+            sb, ib = _line_fit(rf, cf, k - kb, k)
+            sa, ia = _line_fit(rf, cf, k, k + ka)
+            mid = 0.5 * (rf[k - 1] + rf[k])
+            jump = abs((sb * mid + ib) - (sa * mid + ia))
+            kink = abs(sa - sb)
+            # Thresholds widened by the noise of the two fits (the slope and the end value of
+            # a line through k pixels have variances 12σ²/(k(k² − 1)) and about 4σ²/k).
+            tk = max_kink + noise_z * sigma * math.sqrt(12.0 / (kb * (kb * kb - 1))
+                                                         + 12.0 / (ka * (ka * ka - 1)))
+            tj = max_jump + noise_z * sigma * math.sqrt(4.0 / kb + 4.0 / ka)
+            sc = max(kink / tk, jump / tj)
+            if log_step > 0:
+                mb = np.median(sf[k - kb:k])
+                ma = np.median(sf[k:k + ka])
+                if mb > 0 and ma > 0:
+                    sc = max(sc, abs(math.log(ma / mb)) / log_step)
+            score[k] = sc
+        # Cuts at the largest score within a window (the first of equal ones)
+        for k in range(1, m):
+            if score[k] <= 1.0:
+                continue
+            best = True
+            for u in range(max(1, k - window + 1), min(m, k + window)):
+                if score[u] > score[k] or (score[u] == score[k] and u < k):
+                    best = False
+                    break
+            if best:
+                cut[pos[k]] = True
+        nid += 1
+        out[a] = nid
+        for t in range(a + 1, b):
+            if cut[t]:
+                nid += 1
+            out[t] = nid
+        a = b
+    return out
+
+
 def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, band=None,
                link_px: float = 1.0, start_link_px: float = 1.5, max_slope: float = 3.0,
                max_gap_rows: int = 1, band_gap_rows: int = 12,
-               max_strength_ratio: float = 2.5, min_length_px: int = 8) -> VLines:
-    """Link edge pixels row to row into V-line segments of one polarity.
+               max_strength_ratio: float = 2.5, min_length_px: int = 8, split: bool = True,
+               split_window_rows: int = 6, split_min_window_rows: int = 3,
+               max_kink: float = 0.3, max_jump_px: float = 0.4, split_noise_z: float = 2.0,
+               max_strength_step: float = 0.0, outline_px: float = 0.0,
+               min_piece_px: int = 3, min_relative_strength: float = 0.2,
+               strength_window_px: int = 16) -> VLines:
+    """Link edge pixels row to row into V-line segments of one polarity, then split them.
 
     Parameters
     ----------
@@ -407,6 +565,44 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
         Greatest ratio of the strengths of two linked pixels (default 2.5; 0 = no limit).
     min_length_px : int, keyword-only
         Least number of pixels of a kept segment (default 8).
+    split : bool, keyword-only
+        Split the linked segments where they run off a stripe edge (default True; see the
+        module notes, step 7). False gives the segments as linked.
+    split_window_rows : int, keyword-only
+        Pixels of the straight lines fitted before and after a possible cut (default 6).
+    split_min_window_rows : int, keyword-only
+        Fewest pixels of such a line near a segment's end (default 3): a run shorter than this
+        at an end is never cut off.
+    max_kink : float, keyword-only
+        Least change of slope, columns per row, between the lines before and after that cuts
+        the segment (default 0.3), widened by the fits' noise (``split_noise_z``).
+    max_jump_px : float, keyword-only
+        Least column offset between the two lines where they meet that cuts the segment
+        (default 0.4 px), widened likewise.
+    split_noise_z : float, keyword-only
+        Standard deviations of the two fits' noise added to ``max_kink`` and ``max_jump_px``
+        (default 2); the column noise of each segment is estimated from its second
+        differences, so noisy and short windows need a larger kink.
+    max_strength_step : float, keyword-only
+        Least ratio of the median strengths after and before (or before and after) that cuts
+        the segment (default 0: off — on the simulator it cut more true edges than it freed).
+    outline_px : float, keyword-only
+        Cut where the segment enters or leaves the silhouette's rim, the pixels closer than
+        this to its outline (default 0: off).
+    min_piece_px : int, keyword-only
+        Least number of pixels of a piece cut from a segment of at least ``min_length_px``
+        (default 3: a piece of a true edge is kept for the recall; the end that ran off the
+        edge, mostly 2–11 rows long, becomes a segment of its own).
+    min_relative_strength : float, keyword-only
+        Least ratio of a segment's median strength to the median, along it, of the strongest
+        edge pixel nearby (``strength_window_px``); weaker segments are dropped (default 0.3;
+        0 = keep all; needs ``strength``). A stripe edge is about as strong as its neighbours
+        of the same surface; the border of a cast shadow, texture and pieces of the outline
+        are much weaker (walk: 80 of 20 900 pixels of pure segments dropped, 2 600 of 8 000 of
+        segments on no stripe edge).
+    strength_window_px : int, keyword-only
+        Half width, columns, of the neighbourhood of that strongest pixel; its half height is
+        half as many rows (default 16: a stripe period).
 
     Returns
     -------
@@ -444,9 +640,13 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
     r, c, p, st = r[keep], c[keep], p[keep], st[keep]
     order = np.lexsort((c, r))
     r, c, p, st = r[order], c[order], p[order], st[order]
+    sp = _split_args(ins, split, split_window_rows, split_min_window_rows, max_kink,
+                     max_jump_px, split_noise_z, max_strength_step, outline_px, min_piece_px)
+    weak = _weak_args(min_relative_strength, strength_window_px) if strength is not None \
+        else None
     return _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_rows,
                  band_gap_rows, max_strength_ratio if strength is not None else 0.0,
-                 min_length_px)
+                 min_length_px, split=sp, weak=weak)
 
 
 def _check_link_params(link_px, start_link_px, max_slope, max_gap_rows, band_gap_rows,
@@ -459,9 +659,87 @@ def _check_link_params(link_px, start_link_px, max_slope, max_gap_rows, band_gap
         raise InputError("max_gap_rows and band_gap_rows must be >= 0, min_length_px >= 1")
 
 
+def _split_args(ins, split, split_window_rows, split_min_window_rows, max_kink, max_jump_px,
+                split_noise_z, max_strength_step, outline_px, min_piece_px):
+    """Checked parameters of :func:`_split_kernel` (None: no splitting)."""
+    if not split:
+        return None
+    w, w0 = int(split_window_rows), int(split_min_window_rows)
+    if not (2 <= w0 <= w):
+        raise InputError(f"split_min_window_rows must be >= 2 and <= split_window_rows, got "
+                         f"{split_min_window_rows!r} and {split_window_rows!r}")
+    for name, v in (("max_kink", max_kink), ("max_jump_px", max_jump_px)):
+        if not (math.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a positive number, got {v!r}")
+    if not (math.isfinite(max_strength_step) and (max_strength_step == 0
+                                                 or max_strength_step > 1)):
+        raise InputError(f"max_strength_step must be 0 (off) or a ratio > 1, "
+                         f"got {max_strength_step!r}")
+    if not (math.isfinite(outline_px) and outline_px >= 0):
+        raise InputError(f"outline_px must be a number >= 0, got {outline_px!r}")
+    if outline_px > 0:
+        # Distance of each silhouette pixel from the nearest pixel outside it.
+        dist = cv2.distanceTransform(ins, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    else:
+        dist = np.zeros_like(ins, np.float32)
+    log_step = math.log(max_strength_step) if max_strength_step > 0 else 0.0
+    if int(min_piece_px) < 1:
+        raise InputError(f"min_piece_px must be >= 1, got {min_piece_px!r}")
+    if not (math.isfinite(split_noise_z) and split_noise_z >= 0):
+        raise InputError(f"split_noise_z must be a number >= 0, got {split_noise_z!r}")
+    return (dist, w, w0, float(max_kink), float(max_jump_px), float(split_noise_z), log_step,
+            float(outline_px),
+            int(min_piece_px))
+
+
+def _weak_args(min_relative_strength, strength_window_px):
+    """Checked parameters of the weak-segment filter (None: off)."""
+    v, w = float(min_relative_strength), strength_window_px
+    if not (math.isfinite(v) and 0 <= v <= 1):
+        raise InputError(f"min_relative_strength must be in [0, 1], got {min_relative_strength!r}")
+    if int(w) != w or int(w) < 1:
+        raise InputError(f"strength_window_px must be an integer >= 1, got {strength_window_px!r}")
+    return (v, int(w)) if v > 0 else None
+
+
+def _relative_strength(r, c, st, seg, shape, window_px):
+    """Median strength of each segment over the median, along it, of the strongest edge pixel
+    within ±``window_px`` columns and ±``window_px``/2 rows (pixels grouped by segment)."""
+    H, W = shape
+    ci = np.clip(np.rint(c).astype(np.int64), 0, W - 1)
+    # Only the box that holds the pixels; the maximum filter as two 1-D passes.
+    r0, r1, c0, c1 = int(r.min()), int(r.max()) + 1, int(ci.min()), int(ci.max()) + 1
+    img = np.zeros((r1 - r0, c1 - c0), np.float32)
+    o = np.argsort(st, kind="stable")
+    img[r[o] - r0, ci[o] - c0] = st[o]  # of pixels rounding to one place, the strongest last
+    w = int(window_px)
+    local = cv2.dilate(img, np.ones((1, 2 * w + 1), np.uint8))
+    local = cv2.dilate(local, np.ones((w + 1 if w % 2 == 0 else w, 1), np.uint8))
+    return _segment_median_ratio(st, local[r - r0, ci - c0].astype(np.float64), seg)
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment_median_ratio(a, b, seg):
+    """median(a) / median(b) over each segment's pixels (pixels grouped by segment)."""
+    n = a.shape[0]
+    out = np.empty(seg[n - 1] + 1 if n else 0, np.float64)
+    i = 0
+    while i < n:
+        j = i
+        while j < n and seg[j] == seg[i]:
+            j += 1
+        out[seg[i]] = np.median(a[i:j]) / max(np.median(b[i:j]), 1e-6)
+        i = j
+    return out
+
+
 def _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_rows,
-          band_gap_rows, max_strength_ratio, min_length_px) -> VLines:
-    """Link edge pixels sorted by row, then column (see :func:`link_edges`)."""
+          band_gap_rows, max_strength_ratio, min_length_px, split=None, weak=None) -> VLines:
+    """Link edge pixels sorted by row, then column (see :func:`link_edges`).
+
+    ``split``: the :func:`_split_kernel` arguments and ``min_piece_px`` (None: no split);
+    ``weak``: (min_relative_strength, strength_window_px) or None.
+    """
     if len(r) == 0:
         return VLines.empty()
     row_start = np.searchsorted(r, np.arange(H + 1)).astype(np.int64)
@@ -471,12 +749,30 @@ def _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_r
                               float(start_link_px), int(max_gap_rows), int(band_gap_rows),
                               float(max_strength_ratio), float(max_slope))
 
-    # Minimum length; group by segment (a stable sort keeps each segment's rows increasing).
-    good = np.bincount(seg, minlength=n_seg) >= int(min_length_px)
+    # Group by segment (a stable sort keeps each segment's rows increasing).
+    order = np.argsort(seg, kind="stable")
+    seg, r, c, p, st = seg[order], r[order], c[order], p[order], st[order]
+    long_ = (np.bincount(seg) >= int(min_length_px))[seg]
+    if split is not None:
+        # Split where the segment runs off a stripe edge (see :func:`_split_kernel`).
+        seg = _split_kernel(r, c, st, seg, split[0], bnd, *split[1:-1])
+    # Minimum length: of a linked segment, and of a piece of a long one that was split.
+    cnt = np.bincount(seg)
+    good = cnt >= int(min_length_px)
+    if split is not None:
+        good |= (cnt >= split[-1]) & (np.bincount(seg, weights=long_) > 0)
+    if weak is not None and len(seg):
+        # Weak segments amid strong stripe edges: shadow borders, texture, outline pieces.
+        good &= _relative_strength(r, c, st, seg, ins.shape, weak[1]) >= weak[0]
     sel = good[seg]
     seg, r, c, p = (np.cumsum(good) - 1)[seg[sel]], r[sel], c[sel], p[sel]
-    order = np.argsort(seg, kind="stable")
-    seg, r, c, p = seg[order], r[order], c[order], p[order]
+    if split is not None and len(seg):
+        # Pieces of a split segment start later: order the segments by first pixel again.
+        first = np.r_[0, np.flatnonzero(np.diff(seg)) + 1]
+        rank = np.empty(len(first), np.int64)
+        rank[np.lexsort((c[first], r[first]))] = np.arange(len(first))
+        order = np.argsort(rank[seg], kind="stable")
+        seg, r, c, p = rank[seg][order], r[order], c[order], p[order]
     n = int(good.sum())
     start = np.zeros(n + 1, np.int64)
     start[1:] = np.cumsum(np.bincount(seg, minlength=n))
@@ -487,7 +783,12 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
                   subpixel: str = "gaussian", link_px: float = 1.0, start_link_px: float = 1.5,
                   max_slope: float = 3.0, max_gap_rows: int = 1, band_gap_rows: int = 12,
                   max_strength_ratio: float = 2.5, min_length_px: int = 8,
-                  band_height_px: float = HEIGHT_PX) -> VLines:
+                  band_height_px: float = HEIGHT_PX, split: bool = True,
+                  split_window_rows: int = 6, split_min_window_rows: int = 3,
+                  max_kink: float = 0.3, max_jump_px: float = 0.4, split_noise_z: float = 2.0,
+                  max_strength_step: float = 0.0, outline_px: float = 0.0,
+                  min_piece_px: int = 3, min_relative_strength: float = 0.2,
+                  strength_window_px: int = 16) -> VLines:
     """V-line segments of one IR frame, clipped to its silhouette.
 
     Parameters
@@ -502,7 +803,9 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
     threshold, subpixel : keyword-only
         See :func:`edge_pixels` (defaults 3 DN/px, ``"gaussian"``).
     link_px, start_link_px, max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, \
-min_length_px : keyword-only
+min_length_px, split, split_window_rows, split_min_window_rows, max_kink, max_jump_px, \
+split_noise_z, max_strength_step, outline_px, min_piece_px, min_relative_strength, \
+strength_window_px : keyword-only
         See :func:`link_edges`.
     band_height_px : float, keyword-only
         Height of the band around ``hline``, pixels (default 7.5).
@@ -542,6 +845,10 @@ min_length_px : keyword-only
     _check_link_params(link_px, start_link_px, max_slope, max_gap_rows, band_gap_rows,
                        min_length_px)
     # Edge pixels inside the silhouette, already in row-major order.
+    sp = _split_args(ins, split, split_window_rows, split_min_window_rows, max_kink,
+                     max_jump_px, split_noise_z, max_strength_step, outline_px, min_piece_px)
+    weak = _weak_args(min_relative_strength, strength_window_px)
     r, c, p, st = _edge_kernel(img, np.float32(threshold), subpixel == "gaussian", ins)
     return _link(r, c, p, st.astype(np.float64), ins, band, H, link_px, start_link_px,
-                 max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px)
+                 max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px,
+                 split=sp, weak=weak)

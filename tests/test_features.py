@@ -42,7 +42,9 @@ TOL = dict(
     vline_recall_interior=0.95,  # ≥ 3 px from the outline (measured 0.960)
     vline_recall_all=0.87,       # all foreground edge pixels (measured 0.884)
     vline_board_error_px=0.15,   # fronto-parallel board (measured 0.054)
-    vline_mixed=0.03,            # segments joining fg and bg (measured 0.026; 0.007 at 640×480)
+    vline_mixed=0.03,
+    vline_split_off=0.8,         # mixed segments' wrong pixels after / before the split (0.66)
+    vline_split_recall_loss=0.01,  # recall lost by the split's dropped pieces (measured 0.001)            # segments joining fg and bg (measured 0.026; 0.007 at 640×480)
     sil_recall=0.95,             # walk (measured 0.965; 0.99 at 640×480)
     sil_other=0.14,              # lit non-subject pixels in the silhouette (measured 0.122)
     laser_height_px=0.5,         # |estimate − 7.5| (measured 7.34)
@@ -452,7 +454,11 @@ def test_vline_segments_joining_foreground_and_background_at_most_3pct(walk):
 def test_vline_segments_are_well_formed_and_inside_the_silhouette(walk):
     for v, s in zip(walk["vl"], walk["sil"]):
         assert v.start[0] == 0 and v.start[-1] == len(v.row)
-        assert np.all(v.length >= 8)
+        assert np.all(v.length >= 3)                       # min_piece_px (8 if never split)
+        # segments ordered by first pixel (row, then column)
+        first = v.start[:-1]
+        key = v.row[first].astype(np.float64) * 1e4 + v.col_px[first]
+        assert np.all(np.diff(key) >= 0)
         assert set(np.unique(v.polarity)) <= {-1, 1}
         for k in range(v.n_segments):
             r, c = v.segment(k)
@@ -526,6 +532,119 @@ def test_vline_compiled_path_equals_edge_pixels_then_link_edges(walk):
         np.testing.assert_array_equal(fast.row, slow.row)
         np.testing.assert_allclose(fast.col_px, slow.col_px, atol=1e-4)
         np.testing.assert_array_equal(fast.polarity, slow.polarity)
+
+
+def _purity(run, **kw):
+    """Purity figures (summed over the frames) and the recall of V-lines detected with ``kw``."""
+    tot = dict.fromkeys(("n_segments", "n_pixels", "n_impure", "impure_pixels", "off_pixels",
+                         "n_no_edge", "no_edge_pixels"), 0)
+    found, true = ([], [], []), ([], [], [])
+    for i in range(len(run["frames"])):
+        v = detect_vlines(run["frames"][i], run["sil"][i], hline=run["hline"][i], **kw)
+        tr, tc, ta, tp, on = run["tv"][i]
+        m = ev.vline_purity_metrics(v.row, v.col_px, v.start, v.polarity, tr, tc, tp, ta)
+        for k in tot:
+            tot[k] += m[k]
+        for lst, arrs in ((found, (v.row + i * (H + 1), v.col_px,
+                                   v.polarity[v.segment_of_pixel])),
+                          (true, (tr[on] + i * (H + 1), tc[on], tp[on]))):
+            for a, b in zip(lst, arrs):
+                a.append(b)
+    rec = ev.vline_metrics(*[np.concatenate(x) for x in found],
+                           *[np.concatenate(x) for x in true])["recall"]
+    # pixels that segments following a true edge for most of their length get wrong
+    mixed_off = (tot["off_pixels"] - tot["no_edge_pixels"]) / tot["n_pixels"]
+    return tot, mixed_off, rec
+
+
+def test_vline_split_and_weak_filter_cut_the_wrong_pixels_of_mixed_segments_by_a_fifth(walk):
+    """Pixels of segments that leave their true stripe edge (walk 320×240, 12 frames).
+
+    Measured: 20 % of the segment pixels as linked, 13 % after the split and the weak-segment
+    filter; recall of the foreground edge pixels 0.884 → 0.884 (pieces of 3 px and more kept).
+    """
+    before, off0, rec0 = _purity(walk, split=False, min_relative_strength=0.0)
+    after, off1, rec1 = _purity(walk)
+    assert before["n_pixels"] > 10000
+    assert off1 <= TOL["vline_split_off"] * off0, (off0, off1)
+    assert rec1 >= rec0 - TOL["vline_split_recall_loss"], (rec0, rec1)
+    # The pixels of impure segments of any kind (74 % → 61 %) fall too.
+    frac = lambda t: t["impure_pixels"] / t["n_pixels"]
+    assert frac(after) <= 0.9 * frac(before), (frac(before), frac(after))
+
+
+def _edge_image(col_of_row, width=48, sigma=1.2, seed=5):
+    """A soft dark→bright edge at ``col_of_row[r]`` in each row, 1 DN of noise."""
+    x = np.arange(width)[None, :]
+    c = np.asarray(col_of_row, np.float64)[:, None]
+    img = 40 + 150 * 0.5 * (1 + erf((x - c) / (sigma * math.sqrt(2))))
+    img += np.random.default_rng(seed).normal(0.0, 1.0, img.shape)
+    return np.clip(img, 0, 255).astype(np.float32)
+
+
+@pytest.mark.parametrize("kind", ["kink", "jump"])
+def test_vline_split_cuts_a_stripe_edge_that_turns_into_another_edge(kind):
+    rows = np.arange(60)
+    if kind == "kink":   # straight down, then along a shadow border at 0.6 columns per row
+        col = np.where(rows < 30, 20.3, 20.3 + 0.6 * (rows - 30))
+    else:                # 0.9 px to the right from row 30 on: within link_px, another edge
+        col = np.where(rows < 30, 20.3, 21.2)
+    img = _edge_image(col)
+    linked = detect_vlines(img, split=False)
+    assert linked.n_segments == 1 and linked.length[0] == 60
+    v = detect_vlines(img)
+    assert v.n_segments == 2, v.length
+    first_row_of_second = v.segment(1)[0][0]
+    assert abs(first_row_of_second - 30) <= 1, first_row_of_second
+    # each piece follows its own edge within 0.1 px
+    for s in range(2):
+        r, c = v.segment(s)
+        assert np.max(np.abs(c - col[r])) <= 0.1 + 0.5 * (abs(r - 30) <= 1).any()
+
+
+def test_vline_weak_segment_amid_strong_stripe_edges_is_dropped_weak_stripes_alone_kept():
+    x = np.arange(64)[None, :]
+
+    def edge(c0, amp):
+        return amp * 0.5 * (1 + erf((x - c0) / (1.2 * math.sqrt(2))))
+
+    # Three stripe edges of 150 DN and, in the dark stripe, a texture step of 20 DN.
+    img = np.repeat(30 + edge(10.3, 150) - edge(26.3, 150) + edge(42.3, 150) + edge(34.2, 20),
+                    40, axis=0).astype(np.float32)
+    cols = lambda v: [round(float(np.median(v.segment(s)[1])), 1) for s in range(v.n_segments)]
+    assert cols(detect_vlines(img)) == [10.3, 26.3, 42.3]
+    assert cols(detect_vlines(img, min_relative_strength=0.0)) == [10.3, 26.3, 34.2, 42.3]
+    # Stripe edges of 20 DN alone (dark clothing) are not weak: the test is relative.
+    dim = np.repeat(30 + edge(10.3, 20) - edge(26.3, 20) + edge(42.3, 20), 40, axis=0)
+    assert cols(detect_vlines(dim.astype(np.float32))) == [10.3, 26.3, 42.3]
+
+
+def test_vline_split_leaves_a_smoothly_curved_edge_whole():
+    rows = np.arange(60)
+    col = 24.0 + 0.006 * (rows - 30.0) ** 2   # slope −0.36 … +0.35 columns per row
+    v = detect_vlines(_edge_image(col))
+    assert v.n_segments == 1 and v.length[0] == 60
+
+
+def test_purity_metric_on_a_segment_that_leaves_its_edge():
+    # One true edge (α = 0.1) at column 10.0 in rows 0–19, another (α = 0.2) at 13.0 in rows
+    # 10–19; a segment follows the first for rows 0–14 and the second for rows 15–19, a second
+    # segment lies on no true edge.
+    tr = np.r_[np.arange(20), np.arange(10, 20)]
+    tc = np.r_[np.full(20, 10.0), np.full(10, 13.0)]
+    ta = np.r_[np.full(20, 0.1), np.full(10, 0.2)]
+    tp = np.ones(30, np.int8)
+    rows = np.r_[np.arange(20), np.arange(5)]
+    cols = np.r_[np.full(15, 10.4), np.full(5, 12.8), np.full(5, 30.0)]
+    m = ev.vline_purity_metrics(rows, cols, np.array([0, 20, 25]), np.array([1, 1], np.int8),
+                                tr, tc, tp, ta)
+    np.testing.assert_allclose(m["impurity"], [0.25, 1.0])
+    assert (m["n_impure"], m["impure_pixels"], m["off_pixels"]) == (2, 25, 10)
+    assert (m["n_no_edge"], m["no_edge_pixels"]) == (1, 5)
+    # The wrong polarity matches nothing.
+    m = ev.vline_purity_metrics(rows, cols, np.array([0, 20, 25]), np.array([-1, 1], np.int8),
+                                tr, tc, tp, ta)
+    assert m["n_no_edge"] == 2
 
 
 @pytest.mark.parametrize("subpixel,tol_px", [("gaussian", 0.005), ("parabola", 0.05)])
@@ -625,6 +744,18 @@ def test_bad_parameters_are_refused_by_message(walk):
         link_edges([1, 2], [3.0], [1, 1], (H, W))
     with pytest.raises(InputError, match="outside the 320×240 frame"):
         link_edges([300], [3.0], [1], (H, W))
+    with pytest.raises(InputError, match="max_kink must be a positive number"):
+        detect_vlines(f, max_kink=0.0)
+    with pytest.raises(InputError, match="split_min_window_rows must be >= 2 and <= split_wind"):
+        detect_vlines(f, split_window_rows=3, split_min_window_rows=4)
+    with pytest.raises(InputError, match="max_strength_step must be 0 .off. or a ratio > 1"):
+        link_edges([1], [3.0], [1], (H, W), max_strength_step=0.5)
+    with pytest.raises(InputError, match="min_relative_strength must be in .0, 1."):
+        detect_vlines(f, min_relative_strength=1.5)
+    with pytest.raises(InputError, match="strength_window_px must be an integer >= 1"):
+        detect_vlines(f, strength_window_px=0)
+    with pytest.raises(InputError, match="min_piece_px must be >= 1"):
+        detect_vlines(f, min_piece_px=0)
     with pytest.raises(InputError, match="needs at least 3 frames"):
         estimate_laser_height(walk["frames"][:2])
     with pytest.raises(InputError, match="no column shows a clear laser band"):
