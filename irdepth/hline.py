@@ -774,7 +774,9 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  bridge_gap_px: int = 6,
                  enter_cost: float = 150.0, jump_cost: float = 150.0,
                  gap_threshold: float | None = None, centre_smooth_px: float = 2.0,
-                 xor_tol_px: int = 1, height_px: float = HEIGHT_PX) -> HLine:
+                 xor_tol_px: int = 1, height_px: float = HEIGHT_PX, moving_own: bool = True,
+                 motion_window_px: int = 3, own_residual: float = 1.0,
+                 _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
 
     Parameters
@@ -816,11 +818,35 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     motion_grow_px : int, keyword-only
         The moving part is dilated by a square of this size (default 9: more than half the
         stripe period, so that the flat parts of a moving stripe count too; 1 = none).
+    moving_own : bool, keyword-only
+        Where the scene moves (default True), the candidates are the peaks of the frame's *own*
+        evidence instead of the residual's: the frame's own two-sided response (the band
+        brighter than both sides in this frame alone; the vertical stripes do not respond)
+        less the other two frames' own responses there (their maximum over
+        ``motion_window_px``), row-smoothed, above ``threshold`` with support as in
+        :func:`hline_candidates`, and with the residual's support (``own_residual``). There
+        the residual holds whatever moved, and it loses the band where this frame shows a dark
+        stripe that both other frames show bright (the subject's stripes move with it); the
+        band on a limb is still a bright bar in the frame itself, whereas static structure
+        that the subject uncovers is a bar in one of the other frames too. These candidates
+        skip the band-shape tests and are used only where no residual candidate is left
+        within a row; their centre is the residual's centroid. False: the residual's candidates there must pass
+        ``own_ratio`` instead (the former behaviour).
+    motion_window_px : int, keyword-only
+        Square window (pixels) of the maximum of the other frames' own responses (default 3;
+        1: the same pixel, more of the subject's band (walk 640×480: 0.75 against 0.74) but
+        more false columns at 320×240; a wider one also removes a bar of the subject that
+        moved by less, but loses the band where the subject's structure lies near it in the
+        other frames).
+    own_residual : float, keyword-only
+        An own-evidence candidate needs the residual's row-smoothed response (within a row)
+        to be at least this share of its own (default 1; 0 = no such test): the laser adds
+        light, so the band is in the residual too, if weakened by the motion; a bar of the
+        subject's shading that the other frames show darker elsewhere is not.
     own_ratio : float, keyword-only
-        In the moving part a candidate also needs the frame's own two-sided response (the band
-        seen in this frame alone, within a row) to be at least this share of the residual's
-        (default 0.5): there the residual also holds whatever moved, but only the laser is a
-        bright bar in the frame itself.
+        With ``moving_own`` False: in the moving part a residual candidate also needs the
+        frame's own two-sided response (within a row) to be at least this share of the
+        residual's (default 0.5).
     low_level, low_width : float, keyword-only
         A candidate narrower than ``min_width`` at half maximum is still a band if its run above
         ``low_level`` of the peak (at least ``support`` DN) is ``low_width`` to ``max_width``
@@ -875,15 +901,18 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                                                            (next_mask, "next_mask"))
               if o is not None]
     oresp = []
+    oown = []
     for o, name in ((prev_response, "prev_response"), (next_response, "next_response")):
         if o is None:
             continue
-        o = _evidence(o, name)[0]
+        o, oo = _evidence(o, name)
         if o.shape != (H, W):
             raise InputError(f"{name}: shape {o.shape} does not match the response's {(H, W)}")
         oresp.append(o)
+        oown.append(oo)
     ints = dict(xor_tol_px=xor_tol_px, link_gap_px=link_gap_px, bridge_gap_px=bridge_gap_px,
-                min_length_px=min_length_px, motion_grow_px=motion_grow_px)
+                min_length_px=min_length_px, motion_grow_px=motion_grow_px,
+                motion_window_px=motion_window_px)
     for name, v in ints.items():
         if int(v) < 0:
             raise InputError(f"{name} must be >= 0, got {v!r}")
@@ -892,7 +921,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("own_ratio", own_ratio), ("centre_smooth_px", centre_smooth_px),
                     ("min_width", min_width), ("max_width", max_width),
                     ("low_level", low_level), ("low_width", low_width),
-                    ("residual_asymmetry", residual_asymmetry), ("motion_dn", motion_dn)):
+                    ("residual_asymmetry", residual_asymmetry), ("motion_dn", motion_dn),
+                    ("own_residual", own_residual)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
@@ -904,20 +934,49 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         sresp = _smooth_rows(raw, _check_nonnegative("smooth_px", smooth_px))
         rr, cc = _peak_list(sresp, raw, np.float32(threshold), np.float32(support),
                             np.float32(support_ratio))
-        if len(oresp) == 2 and len(rr):
+        if _trace is not None:
+            _trace["peaks"] = (rr.copy(), cc.copy())
+        r2 = c2 = None   # the frame's own candidates where the scene moves
+        if len(oresp) == 2:
             # Where the scene moves, the band must show in this frame alone as well.
             moving = cv2.blur(cv2.absdiff(oresp[0], oresp[1]), (5, 5)) > float(motion_dn)
             g = int(motion_grow_px)
             if g > 1:
                 moving = cv2.dilate(moving.view(np.uint8), np.ones((g, g), np.uint8)).view(bool)
+            if own is None:
+                own = hline_response(resp, height_px=h, asymmetry=OWN_ASYMMETRY)
             mv = moving[rr, cc]
             if mv.any():
-                if own is None:
-                    own = hline_response(resp, height_px=h, asymmetry=OWN_ASYMMETRY)
                 ok = _own_support(own, rr[mv], cc[mv]) >= float(own_ratio) * sresp[rr[mv], cc[mv]]
                 keep_c = np.ones(len(rr), bool)
                 keep_c[np.nonzero(mv)[0][~ok]] = False
                 rr, cc = rr[keep_c], cc[keep_c]
+            if moving_own and moving.any():
+                # The band seen in this frame alone (its own two-sided response) less what the
+                # other frames show there as a bar (their own responses' maximum over a window:
+                # the static structure that the subject uncovers, and what moved by less than
+                # the window), with the residual's support.
+                oo = [o if o is not None else hline_response(x, height_px=h,
+                                                             asymmetry=OWN_ASYMMETRY)
+                      for o, x in zip(oown, oresp)]
+                wdw = max(int(motion_window_px), 1)
+                others_max = cv2.dilate(np.maximum(oo[0], oo[1]), np.ones((wdw, wdw), np.uint8))
+                oe = own - others_max
+                oe[~moving] = 0.0
+                soe = _smooth_rows(oe, _check_nonnegative("smooth_px", smooth_px))
+                r2, c2 = _peak_list(soe, oe, np.float32(threshold), np.float32(support),
+                                    np.float32(support_ratio))
+                if len(r2) and own_residual > 0:
+                    # The residual shows the band there too, if weaker (within a row).
+                    rsup = np.maximum(np.maximum(sresp[np.clip(r2 - 1, 0, H - 1), c2],
+                                                 sresp[r2, c2]),
+                                      sresp[np.clip(r2 + 1, 0, H - 1), c2])
+                    new = rsup >= float(own_residual) * soe[r2, c2]
+                    r2, c2 = r2[new], c2[new]
+                soe_c = _smooth_rows(oe, float(centre_smooth_px))
+        if _trace is not None:
+            _trace["motion"] = (np.concatenate([rr] + ([r2] if r2 is not None else [])),
+                                np.concatenate([cc] + ([c2] if c2 is not None else [])))
         if len(rr) and saturation_dn is not None:
             # Where the frame is clipped above and below the band, no band can be seen in it
             # (the residual there is only the other frames' structure, upside down).
@@ -925,9 +984,10 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
             up = resp[np.clip(rr - d, 0, H - 1), cc] >= float(saturation_dn)
             down = resp[np.clip(rr + d, 0, H - 1), cc] >= float(saturation_dn)
             rr, cc = rr[~(up & down)], cc[~(up & down)]
+        mid_low = np.full(len(rr), np.nan)
+        rs = _smooth_rows(res, float(centre_smooth_px))
         if len(rr):
             # Band shape: a cut band or a blob is not the laser's centre.
-            rs = _smooth_rows(res, float(centre_smooth_px))
             t5, b5 = _band_run(rs, rr, cc, h, 0.5, 0.0)
             wd = b5 - t5
             bad = ~(wd <= float(max_width) * h)  # NaN: the run goes on past 2h, a blob
@@ -941,11 +1001,25 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                 w1 = b1 - t1
                 whole = (w1 >= float(low_width) * h) & (w1 <= float(max_width) * h)
                 bad[ni[~whole]] = True
-                mid_low = np.full(len(rr), np.nan)
                 mid_low[ni[whole]] = 0.5 * (t1[whole] + b1[whole])
-            else:
-                mid_low = np.full(len(rr), np.nan)
             rr, cc, mid_low = rr[~bad], cc[~bad], mid_low[~bad]
+        src = np.zeros(len(rr), np.int8)   # 0: the residual's candidate, 1: the frame's own
+        if r2 is not None and len(r2):
+            # The frame's own candidates where no residual candidate is left within a row
+            # (they are not on the residual: no band-shape test; centre on their evidence).
+            have = np.zeros((H, W), bool)
+            have[rr, cc] = True
+            have = cv2.dilate(have.view(np.uint8), np.ones((3, 1), np.uint8)).view(bool)
+            new = ~have[r2, c2]
+            r2, c2 = r2[new], c2[new]
+            sresp = sresp.copy()
+            sresp[r2, c2] = soe[r2, c2]
+            rr = np.concatenate([rr, r2])
+            cc = np.concatenate([cc, c2])
+            mid_low = np.concatenate([mid_low, np.full(len(r2), np.nan)])
+            src = np.concatenate([src, np.ones(len(r2), np.int8)])
+        if _trace is not None:
+            _trace["shape"] = (rr.copy(), cc.copy())
     else:
         # No other frame: the frame's own candidates, with the paper's mask XOR if given.
         res = None
@@ -955,6 +1029,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         keep = xor_filter(keep, others, tol_px=int(xor_tol_px))
         rr, cc = np.nonzero(keep)
         mid_low = np.full(len(rr), np.nan)
+        src = np.zeros(len(rr), np.int8)
     out = np.full(W, np.nan)
     if len(cc) == 0:
         return HLine(row_px=out)
@@ -962,6 +1037,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     cc = cc[order].astype(np.int64)
     rr = rr[order].astype(np.int64)
     mid_low = mid_low[order]
+    src = src[order]
     score = sresp[rr, cc].astype(np.float64)
 
     # Curves along the columns; short ones go.
@@ -975,6 +1051,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         return HLine(row_px=out)
     cid = np.where(good[cid], (np.cumsum(good) - 1)[cid], -1)
     first, last = first[good], last[good]
+    if _trace is not None:
+        _trace["curves"] = (rr[cid >= 0], cc[cid >= 0])
 
     # One row per column: the path of greatest evidence.
     chosen, curve = _choose_path(cc, cid, score, first, last, W, float(enter_cost),
@@ -983,6 +1061,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     cols = np.nonzero(sel)[0]
     rows = rr[chosen[sel]]
     mids = mid_low[chosen[sel]]
+    srcs = src[chosen[sel]]
 
     # Hysteresis: a column that a chosen curve skips takes the curve's row where the band is
     # still there, weaker (a dark gap between books).
@@ -1002,10 +1081,14 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         cols = np.concatenate([cols, gapc[ok]])
         rows = np.concatenate([rows, cand[best, g_idx][ok]])
         mids = np.concatenate([mids, np.full(int(ok.sum()), np.nan)])
+        srcs = np.concatenate([srcs, np.zeros(int(ok.sum()), np.int8)])
 
     # Sub-pixel centre: centroid of the residual's band (of the response without other frames).
     if res is not None:
         out[cols] = _centroid(rs, rows, cols, h)
+        fo = srcs == 1
+        if fo.any():
+            out[cols[fo]] = _centroid(rs, rows[fo], cols[fo], h)
         # A band whose brightness steps inside it: the middle of its extent.
         low = np.isfinite(mids)
         out[cols[low]] = mids[low]

@@ -1,0 +1,86 @@
+"""H-line on the moving subject (the foreground), against the simulator's laser truth.
+
+fg recall: of the columns whose lit laser band (gt/ir_laser) lies on the subject (gt/ir_mask),
+the share where the found row is within 1.5 px of the lit band's centroid there; false: found
+columns more than 2 rows from any lit laser pixel. Figures of the objects scene at 640×480 and
+more are in ``bench/bench_hline.py``'s output.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from irdepth.errors import InputError
+from irdepth.hline import hline_candidates, locate_hline
+from irdepth.recording import Recording
+from irdepth.rig import default_rig
+from irdepth.sim.simulate import simulate
+
+W, H = 320, 240
+
+
+def _gt(path, part, i):
+    return cv2.imread(str(path / "gt" / part / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE) > 0
+
+
+@pytest.fixture(scope="module")
+def objects(tmp_path_factory):
+    path = tmp_path_factory.mktemp("hline_fg") / "objects"
+    simulate(path, scene="objects", n_frames=14, rig=default_rig(W, H), seed=2)
+    rec = Recording(path)
+    cands = [hline_candidates(rec.ir_frame(i)) for i in range(rec.n_ir)]
+    return path, rec, cands
+
+
+def _measure(objects, **kw):
+    path, rec, cands = objects
+    n_fg = hit_fg = n_bg = hit_bg = found = false = 0
+    rows = np.arange(H, dtype=np.float64)[:, None]
+    for i in range(1, rec.n_ir - 1):
+        laser, fg = _gt(path, "ir_laser", i), rec.gt_ir_mask(i)
+        h = locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
+                         next_response=cands[i + 1][1], **kw).row_px
+        for sel, key in ((laser & fg, "fg"), (laser & ~fg, "bg")):
+            n = sel.sum(axis=0)
+            cols = np.flatnonzero(n)
+            cen = (rows * sel).sum(axis=0)[cols] / n[cols]
+            ok = int((np.abs(h[cols] - cen) <= 1.5).sum())
+            if key == "fg":
+                n_fg, hit_fg = n_fg + len(cols), hit_fg + ok
+            else:
+                n_bg, hit_bg = n_bg + len(cols), hit_bg + ok
+        near = cv2.dilate(laser.view(np.uint8), np.ones((5, 1), np.uint8)) > 0
+        fc = np.flatnonzero(np.isfinite(h))
+        found += len(fc)
+        false += int((~near[np.clip(np.rint(h[fc]).astype(int), 0, H - 1), fc]).sum())
+    assert n_fg > 250 and n_bg > 2000  # the clip holds the subject's band
+    return dict(fg=hit_fg / n_fg, bg=hit_bg / n_bg, false=false / max(found, 1))
+
+
+def test_fg_recall_at_least_0_77_false_at_most_1pct(objects):
+    m = _measure(objects)
+    # measured fg 0.799, bg 0.966, false 0.42 %
+    assert m["fg"] >= 0.77, m
+    assert m["bg"] >= 0.95, m
+    assert m["false"] <= 0.01, m
+
+
+def test_frame_own_evidence_where_moving_gains_fg_recall_not_bg(objects):
+    new = _measure(objects)
+    old = _measure(objects, moving_own=False)   # the residual with the own-ratio test alone
+    # measured 0.734 → 0.799 (fg), 0.964 → 0.966 (bg), false 0.42 % both
+    assert new["fg"] >= old["fg"] + 0.04, (new, old)
+    assert new["bg"] >= old["bg"] - 0.005, (new, old)
+    assert new["false"] <= old["false"] + 0.003, (new, old)
+
+
+@pytest.mark.parametrize("name, value, msg", [
+    ("motion_window_px", -1, "motion_window_px must be >= 0"),
+    ("own_residual", -0.5, "own_residual must be a finite number >= 0"),
+])
+def test_bad_moving_parameters_raise_one_line(objects, name, value, msg):
+    _, _, cands = objects
+    with pytest.raises(InputError, match=msg):
+        locate_hline(cands[1][1], cands[1][0], prev_response=cands[0][1],
+                     next_response=cands[2][1], **{name: value})
