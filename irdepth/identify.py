@@ -148,8 +148,14 @@ class IdentifyConfig:
     """…if the lower piece starts within this many columns of the upper piece's extrapolation."""
 
     # -- inter-frame ----------------------------------------------------------------------------
-    link_max_shift: float = 0.4
-    """Largest column shift of a line between frames, as a fraction of the spacing."""
+    link_max_shift: float = 0.3
+    """Largest column shift of a line between frames, as a fraction of the spacing. A stripe edge
+    moves in the image only as its surface moves in depth (the pattern is static): with the
+    default rig 0.3 spacings (about 5 px) is a depth change of about 9 cm per frame at 2.5 m,
+    2.6 m/s. Occluding contours inside the subject (an arm's side against the torso) move with
+    the limb's sideways motion, mostly farther: a tighter limit keeps them from inheriting a
+    stripe edge's plane. Measured on the simulated walk (640×480, 4 s, real features): 0.4 →
+    0.3 takes gross errors from 5.7 % to 4.6 % for 1.4 points of identified fraction."""
     link_mean_shift: float = 0.5
     """Largest mean column shift over the shared rows, as a fraction of ``link_max_shift``."""
     link_min_overlap: int = 3
