@@ -43,7 +43,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-CHECK_RECORDING = Path("/work/shared/tools/check_recording.py")
+# The contract's checker, next to the repository (../shared/tools) unless IRDEPTH_CHECKER says.
+CHECK_RECORDING = Path(os.environ.get(
+    "IRDEPTH_CHECKER", Path(__file__).resolve().parents[2] / "shared" / "tools" / "check_recording.py"))
 
 @dataclass(frozen=True)
 class Variant:
