@@ -31,13 +31,13 @@ import numpy as np
 from irdepth import __version__
 from irdepth.densify import densify
 from irdepth.errors import InputError
-from irdepth.hline import HEIGHT_PX, estimate_laser_height, hline_candidates, locate_hline
+from irdepth.hline import HEIGHT_PX, THRESHOLD as HLINE_THRESHOLD, estimate_laser_height, hline_candidates, locate_hline
 from irdepth.identify import FrameLines, IdentifyConfig, Identifier, frame_counts, line_depth_m, sparse_depth_image
 from irdepth.hplane import hline_depth_m
 from irdepth.output import OutputWriter
 from irdepth.project import project_candidates_to_vis, project_lines_to_vis
 from irdepth.recording import Recording
-from irdepth.silhouette import background_model, ir_silhouette
+from irdepth.silhouette import background_model, background_noise_dn, ir_silhouette, stripe_period_px
 from irdepth.vis_silhouette import vis_background, vis_silhouette
 from irdepth.vlines import detect_vlines
 
@@ -56,6 +56,15 @@ class ReconstructConfig:
     to 7.5 where no clear band is seen."""
     laser_height_frames: int = 30
     """IR frames the band height is measured on when it is not given."""
+    adapt: bool = True
+    """Scale the detectors to the capture, measured on its background frames: the thresholds in
+    DN (H-line, IR silhouette, V-line edges) with the camera's noise where it is above
+    ``noise_ref_dn`` (never below their defaults), and the sizes tied to the stripe period
+    (the silhouette's closing across dark stripes, the V-lines' strength window) with the
+    period (:func:`irdepth.silhouette.background_noise_dn`, :func:`~irdepth.silhouette.stripe_period_px`)."""
+    noise_ref_dn: float = 2.1
+    """Camera noise (8-bit DN) at which the detectors' default thresholds were set: the simulator's
+    default, measured by :func:`irdepth.silhouette.background_noise_dn`."""
     densify_method: str | None = None
     """Interpolator of :func:`irdepth.densify.densify` (None: its default)."""
     remove_shadow: bool = True
@@ -135,6 +144,25 @@ def _laser_height(rec: Recording, config: ReconstructConfig, start: int, stop: i
     return (float(h), True) if ok else (HEIGHT_PX, False)
 
 
+def _capture_tuning(rec: Recording, bg_ir: np.ndarray, config: ReconstructConfig) -> dict:
+    """Detector settings scaled to the capture (see ``ReconstructConfig.adapt``); the defaults
+    where switched off or where the background frames do not tell."""
+    noise = period = float("nan")
+    if config.adapt:
+        noise = background_noise_dn(rec.background_ir())
+        period = stripe_period_px(bg_ir)
+    scale = max(1.0, noise / config.noise_ref_dn) if np.isfinite(noise) and config.noise_ref_dn > 0 else 1.0
+    close = 9
+    window = 16
+    if np.isfinite(period):
+        close = int(round(0.5 * period)) + 1   # a little more than a dark stripe
+        close += 1 - close % 2
+        window = int(round(period))
+    return dict(noise_dn=noise, stripe_period_px=period, threshold_scale=scale,
+                hline_threshold=HLINE_THRESHOLD * scale, sil_threshold=4.0 * scale, edge_threshold=3.0 * scale,
+                close_px=close, strength_window_px=window)
+
+
 def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identifier, rig,
                          config: ReconstructConfig):
     """The unidentified V-line pixels for the VIS stage: as silhouette evidence (at the frame's
@@ -211,6 +239,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         bg_ir = background_model(rec.background_ir())
         bg_vis = vis_background(rec.background_vis())
         laser_h, laser_h_measured = _laser_height(rec, config, start, stop)
+        tune = _capture_tuning(rec, bg_ir, config)
     # Gaps the band cuts into a V-line: its height plus its blurred edges (12 rows at 7.5 px).
     band_gap = int(math.ceil(laser_h + 4.5))
     if icfg.bridge_gap_px == IdentifyConfig.bridge_gap_px:
@@ -286,13 +315,15 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                 kw["prev_response"] = others[0]
             if len(others) >= 2:
                 kw["next_response"] = others[1]
-            hl = locate_hline(resp, mask, height_px=laser_h, **kw)
+            hl = locate_hline(resp, mask, height_px=laser_h, threshold=tune["hline_threshold"], **kw)
         with timer("silhouette"):
-            sil = ir_silhouette(frame, bg_ir, hline=hl, band_height_px=laser_h)
+            sil = ir_silhouette(frame, bg_ir, hline=hl, band_height_px=laser_h,
+                                threshold=tune["sil_threshold"], close_px=tune["close_px"])
             silhouettes[j] = sil  # held until the frame leaves the identification window
         with timer("vlines"):
             vl = detect_vlines(frame, sil, hline=hl, band_height_px=laser_h,
-                               band_gap_rows=band_gap)
+                               band_gap_rows=band_gap, threshold=tune["edge_threshold"],
+                               strength_window_px=tune["strength_window_px"])
         with timer("identify"):
             finals = ident.push(j, hl, vl, sil)
         for fl in finals:
@@ -318,7 +349,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             break
         i, frame = item
         with timer("hline"):
-            mask, resp = hline_candidates(frame, height_px=laser_h)
+            mask, resp = hline_candidates(frame, height_px=laser_h, threshold=tune["hline_threshold"])
         recent[i] = (frame, mask, resp)
         pending.append(i)
         # Offline, frame j is ready once the frames that clean it have been read (j+1, or j+2 for
@@ -357,7 +388,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         irdepth_version=__version__, recording=str(rec.path), complete=True,
         ir_frames=[start, stop], n_ir=n_ir, n_vis=n_vis_done, causal=config.causal,
         config=dataclasses.asdict(config), laser_height_px=laser_h,
-        laser_height_measured=laser_h_measured, seconds=elapsed, ir_fps=n_ir / elapsed if elapsed > 0 else None,
+        laser_height_measured=laser_h_measured, capture=tune, seconds=elapsed, ir_fps=n_ir / elapsed if elapsed > 0 else None,
         stage_ms_per_ir_frame={k: v / n_ir for k, v in timer.ms.items()},
         totals=_totals(per_frame), frames=per_frame)
     out.write_summary(summary)

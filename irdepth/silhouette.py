@@ -33,7 +33,7 @@ from irdepth.errors import InputError
 from irdepth.hline import HEIGHT_PX, band_mask, check_mask, to_float_frame
 from irdepth.types import HLine
 
-__all__ = ["background_model", "ir_silhouette"]
+__all__ = ["background_model", "background_noise_dn", "stripe_period_px", "ir_silhouette"]
 
 
 def background_model(frames) -> np.ndarray:
@@ -70,6 +70,82 @@ def background_model(frames) -> np.ndarray:
     stack = np.stack([first] + [to_float_frame(f, f"background frame {i}", first.shape)
                                 for i, f in enumerate(seq[1:], 1)])
     return np.median(stack, axis=0).astype(np.float32)
+
+
+def background_noise_dn(frames) -> float:
+    """Temporal noise of the IR camera, measured on frames of the empty scene.
+
+    The robust standard deviation (1.4826 × median absolute deviation) of the differences between
+    consecutive background frames, over √2: one frame's noise on the 8-bit scale, pooled over
+    the image (the laser band, in a different place in each frame, is a small part of it).
+
+    Parameters
+    ----------
+    frames : ndarray (B, H, W) or sequence of (H, W) frames
+        uint8, uint16 or float (see :func:`irdepth.hline.to_float_frame`).
+
+    Returns
+    -------
+    float
+        Noise in 8-bit DN; NaN with fewer than two frames.
+    """
+    seq = list(frames) if not (isinstance(frames, np.ndarray) and frames.ndim == 2) else [frames]
+    if len(seq) < 2:
+        return float("nan")
+    first = to_float_frame(seq[0], "background frame 0")
+    prev = first
+    mads = []
+    for i, f in enumerate(seq[1:], 1):
+        cur = to_float_frame(f, f"background frame {i}", first.shape)
+        d = (cur - prev).ravel()
+        mads.append(np.median(np.abs(d - np.median(d))))
+        prev = cur
+    return float(1.4826 * np.median(mads) / math.sqrt(2.0))
+
+
+def stripe_period_px(background, *, min_period_px: float = 4.0, min_peak_ratio: float = 20.0
+                     ) -> float:
+    """Period of the stripe pattern along the rows of the background image, pixels.
+
+    The stripe edges are planes through the light, so on any surface facing the camera their
+    image spacing is the same at every depth (Eq. 6: v_x = S_x/z − α steps by the same Δα): the
+    background's period is the subject's. The peak of the rows' mean power spectrum, refined
+    by a parabola through its log neighbours (rows Hann-windowed and zero-padded eightfold).
+
+    Parameters
+    ----------
+    background : ndarray (H, W)
+        :func:`background_model` (or one frame of the empty scene).
+    min_period_px : float, keyword-only
+        Shortest period considered (default 4); the longest is a quarter of the width.
+    min_peak_ratio : float, keyword-only
+        The peak must be this many times the median power of the band searched (default 20;
+        the simulator's scenes give 500–800), otherwise there is no clear pattern.
+
+    Returns
+    -------
+    float
+        The period in pixels; NaN if the image shows no clear stripe pattern.
+    """
+    img = to_float_frame(background, "background")
+    H, W = img.shape
+    if W < 4 * min_period_px:
+        return float("nan")
+    x = (img - img.mean(axis=1, keepdims=True)) * np.hanning(W)[None, :]
+    n = 8 * W  # zero-padded: the peak is sampled finely enough for the parabola
+    power = (np.abs(np.fft.rfft(x, n=n, axis=1)) ** 2).mean(axis=0)
+    freq = np.fft.rfftfreq(n)
+    band = np.flatnonzero((freq >= 4.0 / W) & (freq <= 1.0 / float(min_period_px)))
+    if len(band) < 3:
+        return float("nan")
+    k = band[np.argmax(power[band])]
+    med = np.median(power[band])
+    if not (med > 0 and power[k] >= float(min_peak_ratio) * med) or k <= 0 or k + 1 >= len(power):
+        return float("nan")
+    y0, y1, y2 = np.log(np.maximum(power[k - 1:k + 2], 1e-30))
+    den = y0 - 2.0 * y1 + y2
+    dk = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+    return float(n / (k + float(np.clip(dk, -0.5, 0.5))))
 
 
 def _odd(n: int) -> int:
