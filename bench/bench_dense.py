@@ -305,14 +305,7 @@ def main_from_out(args) -> int:
               f"added, gross {ca['gross_fraction']:.4f}")
     si = s["silhouette"]
     print(f"silhouette IoU {si['iou']:.4f} recall {si['recall']:.4f} precision {si['precision']:.4f}")
-    for which, title in (("gt_mask", "densify in the true mask"),
-                         ("est_mask", "densify in the estimated silhouette")):
-        print(f"{title:36s}  coverage  spill   median cm  p90 cm     ms")
-        for m, r in s[which].items():
-            star = "*" if m == DEFAULT_METHOD else " "
-            print(f"  {m:10s}{star}                         {r['coverage']:.4f}  {r['spill']:.4f}  "
-                  f"{100 * r['median_abs_error_m']:6.2f}    {100 * r['p90_abs_error_m']:6.2f}"
-                  + (f"   {r['ms']:6.1f}" if "ms" in r else ""))
+    _print_densify(s, width=36, worst=False)
     if "reconstruction_depth" in s:
         r = s["reconstruction_depth"]
         print(f"  OUT/depth (as reconstructed)          {r['coverage']:.4f}  {r['spill']:.4f}  "
@@ -323,6 +316,21 @@ def main_from_out(args) -> int:
 
 def _fmt(d: dict, keys) -> str:
     return "  ".join(f"{k} {d[k]:.4f}" for k in keys)
+
+
+def _print_densify(s: dict, *, width: int, worst: bool) -> None:
+    """The interpolators' table, in the true mask and in the estimated silhouette."""
+    for which, title in (("gt_mask", "densify in the true mask"),
+                         ("est_mask", "densify in the estimated silhouette")):
+        print(f"{title:{width}s}  coverage  spill   median cm  p90 cm{' (worst)' if worst else '    '}   ms")
+        for m, r in s[which].items():
+            star = "*" if m == DEFAULT_METHOD else " "
+            p90 = f"{100 * r['p90_abs_error_m']:6.2f}"
+            if worst:
+                p90 += f" ({100 * r['p90_abs_error_m_max']:5.2f})"
+            ms = f"   {r['ms']:6.1f}" if "ms" in r else ""
+            print(f"  {m:10s}{star}{' ' * (width - 11)}{r['coverage']:.4f}  {r['spill']:.4f}  "
+                  f"{100 * r['median_abs_error_m']:6.2f}    {p90}{ms}")
 
 
 def main(argv=None) -> int:
@@ -451,14 +459,7 @@ def main(argv=None) -> int:
     for v, r in s["silhouette"].items():
         print(f"  {v:18s} {r['iou']:.4f}  {r['recall']:.4f}  {r['precision']:.4f}     "
               f"{r['shadow_left']:.4f}   {r['ms']:6.2f}")
-    for which, title in (("gt_mask", "densify in the true mask"),
-                         ("est_mask", "densify in the estimated silhouette")):
-        print(f"{title:26s}  coverage  spill   median cm  p90 cm (worst)   ms")
-        for m, r in s[which].items():
-            star = "*" if m == DEFAULT_METHOD else " "
-            print(f"  {m:10s}{star}             {r['coverage']:.4f}  {r['spill']:.4f}  "
-                  f"{100 * r['median_abs_error_m']:6.2f}    {100 * r['p90_abs_error_m']:5.2f} "
-                  f"({100 * r['p90_abs_error_m_max']:5.2f})  {r['ms']:6.2f}")
+    _print_densify(s, width=26, worst=True)
     print(json.dumps(summary))
     if tmp is not None:
         tmp.cleanup()
