@@ -163,11 +163,35 @@ def _capture_tuning(rec: Recording, bg_ir: np.ndarray, config: ReconstructConfig
                 close_px=close, strength_window_px=window)
 
 
+def _inside_pattern(vl, period_px: float, max_gap: float = 1.25) -> np.ndarray:
+    """Line pixels with another line pixel in the same row within ``max_gap`` stripe periods on
+    both sides (default 1.25: one neighbouring edge may be missed): edges inside the stripe
+    pattern. The edge of a shadow of the stripe light (the
+    stripes end there, the shadow beyond is dark) or of the subject against an unlit background
+    has no neighbour on one side. Measured on the simulated walk with the light on the left
+    (2 s): spill 2.65 % → 1.72 % for 0.35 points of coverage."""
+    n = len(vl.row)
+    if n < 3:
+        return np.zeros(n, bool)
+    W = float(np.max(vl.col_px)) + 2.0 * period_px + 10.0
+    key = vl.row.astype(np.float64) * W + vl.col_px
+    o = np.argsort(key, kind="stable")
+    ks = key[o]
+    gap = max_gap * period_px
+    d = np.diff(ks)
+    left = np.r_[False, d <= gap]          # the previous pixel in order is in the same row, near
+    right = np.r_[d <= gap, False]
+    out = np.zeros(n, bool)
+    out[o] = left & right
+    return out
+
+
 def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identifier, rig,
-                         config: ReconstructConfig):
-    """The unidentified V-line pixels for the VIS stage: as silhouette evidence (at the frame's
-    median line depth) and as plane hypotheses (every trusted catalogue plane of the line's
-    polarity). (None, None) where switched off or where there is nothing to give."""
+                         config: ReconstructConfig, period_px: float = 16.0):
+    """The unidentified V-line pixels for the VIS stage: as silhouette evidence (those inside the
+    stripe pattern, :func:`_inside_pattern`, at the frame's median line depth) and as plane
+    hypotheses (every trusted catalogue plane of the line's polarity). (None, None) where
+    switched off or where there is nothing to give."""
     un = ~np.isfinite(fl.alpha)
     if vl.n_segments == 0 or not un.any() or not (config.line_evidence or config.resolve_candidates):
         return None, None
@@ -177,8 +201,10 @@ def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identif
         return None, None
     extra = cands = None
     if config.line_evidence and len(depth_m):
-        z0 = np.full(int(pix.sum()), float(np.median(depth_m)))
-        extra, _ = project_lines_to_vis(vl.row[pix], vl.col_px[pix], z0, rig)
+        ev = pix & _inside_pattern(vl, period_px)
+        if ev.any():
+            z0 = np.full(int(ev.sum()), float(np.median(depth_m)))
+            extra, _ = project_lines_to_vis(vl.row[ev], vl.col_px[ev], z0, rig)
     if config.resolve_candidates and ident.catalogue is not None:
         planes = {p: ident.catalogue.trusted(p) for p in (1, -1)}
         if any(len(v) for v in planes.values()):
@@ -240,6 +266,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         bg_vis = vis_background(rec.background_vis())
         laser_h, laser_h_measured = _laser_height(rec, config, start, stop)
         tune = _capture_tuning(rec, bg_ir, config)
+    period = tune["stripe_period_px"] if np.isfinite(tune["stripe_period_px"]) else 16.0
     # Gaps the band cuts into a V-line: its height plus its blurred edges (12 rows at 7.5 px).
     band_gap = int(math.ceil(laser_h + 4.5))
     if icfg.bridge_gap_px == IdentifyConfig.bridge_gap_px:
@@ -273,7 +300,8 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                 rgb = rec.vis_frame(k)
             with timer("project"):
                 sp, spc = project_lines_to_vis(rows, cols, depth, rig, confidence=conf)
-                extra, cands = _unidentified_to_vis(fl, vl, depth, ident, rig, config)
+                extra, cands = _unidentified_to_vis(fl, vl, depth, ident, rig, config,
+                                                    period_px=period)
             with timer("vis_silhouette"):
                 vmask = vis_silhouette(rgb, bg_vis, sparse_depth_m=sp, remove_shadow=config.remove_shadow,
                                        extra_evidence=extra)

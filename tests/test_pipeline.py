@@ -138,3 +138,25 @@ def test_band_height_is_measured_and_used(tmp_path):
     m = evaluate_sequence(ReconstructionReader(tmp_path / "o"), rec)
     assert m["lines"]["identified_fraction"] >= 0.8, m["lines"]
     assert m["dense"]["coverage"] >= 0.95, m["dense"]
+
+
+def test_line_evidence_keeps_edges_inside_the_stripe_pattern():
+    # Edges every 8 px (half a 16 px period) in 5 rows, and one edge 40 px beyond the last, like
+    # the border of a shadow of the stripe light: only edges with a neighbour within 1.25
+    # periods on both sides count as evidence of the subject.
+    from irdepth.pipeline import _inside_pattern
+    from irdepth.types import VLines
+
+    cols = [100.0 + 8 * j for j in range(6)] + [180.0]
+    rows, cc, start = [], [], [0]
+    for c in cols:
+        rows += list(range(10, 15))
+        cc += [c] * 5
+        start.append(len(rows))
+    vl = VLines(row=np.array(rows, np.int32), col_px=np.array(cc), start=np.array(start),
+                polarity=np.array([1, -1] * 3 + [1], np.int8))
+    keep = _inside_pattern(vl, 16.0)
+    per_line = [bool(keep[start[j]:start[j + 1]].all()) for j in range(len(cols))]
+    # the first has no left neighbour, the lone edge none within 20 px, the one before it
+    # none on its right
+    assert per_line == [False, True, True, True, True, False, False]
