@@ -6,7 +6,8 @@ prints milliseconds per frame for each stage — wall clock and the calling thre
 (OpenCV limited to ``--cv-threads`` threads, 1 by default, so that the CPU time is all the
 work and does not depend on other processes' load) — and the figures against ground truth:
 
-* H-line: recall of true laser columns within 1 px, false found columns, median error — with
+* H-line: recall of true laser columns within 1 px, false found columns, median error (and
+  ``hline_3px``: the same at 3 px, where "false" is a band found where the laser is not) — with
   the response XOR (the default), the mask XOR (the paper's), and no XOR step;
 * V-lines: recall of true stripe-edge pixels on the foreground within 0.5 px (all of them, and
   those at least 3 px from the subject's outline), median sub-pixel error, the same on
@@ -184,6 +185,9 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         for key, name in (("h_found", "hline"), ("h_found_mask", "hline_mask_xor"),
                           ("h_found_none", "hline_no_xor")):
             out[name] = ev.hline_metrics(np.concatenate(acc[key]), T)
+        # "Found where the laser is not": no true line within 3 px (the 1 px figure above also
+        # counts a band found 1–3 px off, mostly cut by the subject's outline, as false).
+        out["hline_3px"] = ev.hline_metrics(np.concatenate(acc["h_found"]), T, tol_px=3.0)
         cat = [np.concatenate(x) for x in vf]
         for name, tru in (("vlines", vt), ("vlines_interior", vt_in), ("vlines_flat", vt_flat)):
             tt = [np.concatenate(x) for x in tru]
@@ -266,7 +270,7 @@ def main(argv=None) -> int:
     print("ms per frame (CPU):  " + "  ".join(f"{k} {v}"
                                               for k, v in res["cpu_ms_per_frame"].items()))
     hk = ("recall", "false_fraction", "median_error_px", "n_true", "n_found")
-    for name in ("hline", "hline_mask_xor", "hline_no_xor"):
+    for name in ("hline", "hline_3px", "hline_mask_xor", "hline_no_xor"):
         if name in res:
             print(f"{name:16s} {_fmt(res[name], hk)}")
     vk = ("recall", "median_error_px", "n_true")
