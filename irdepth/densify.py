@@ -47,6 +47,8 @@ from __future__ import annotations
 
 from typing import Callable
 
+import math
+
 import cv2
 import numba
 import numpy as np
@@ -414,6 +416,10 @@ def resolve_candidates(dense_m: np.ndarray, mask: np.ndarray, candidates: LineCa
     ndarray (n_hypotheses,) bool
         The accepted hypotheses.
     """
+    _finite("tol_m", tol_m, lo=0.0)
+    _finite("margin_m", margin_m, lo=0.0)
+    _finite("min_pixels", min_pixels, lo=1.0)
+    _finite("min_fraction", min_fraction, lo=0.0, hi=1.0)
     c = candidates
     acc = np.zeros(c.n_hypotheses, bool)
     if c.n_hypotheses == 0 or len(c.z_m) == 0:
@@ -458,6 +464,24 @@ def resolve_candidates(dense_m: np.ndarray, mask: np.ndarray, candidates: LineCa
     return acc
 
 
+def _finite(name: str, v, *, lo: float | None = None, lo_open: bool = False,
+            hi: float | None = None, none_ok: bool = False) -> None:
+    """InputError naming ``name`` unless v is a finite number within [lo, hi] (or None)."""
+    if v is None and none_ok:
+        return
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {v!r}") from None
+    bad = not math.isfinite(x) or (lo is not None and (x <= lo if lo_open else x < lo)) \
+        or (hi is not None and x > hi)
+    if bad:
+        rng = f"{'>' if lo_open else '>='} {lo}" if lo is not None else ""
+        if hi is not None:
+            rng += (" and " if rng else "") + f"<= {hi}"
+        raise InputError(f"{name} must be a finite number {rng}".rstrip() + f", got {v!r}")
+
+
 def fill_orphans(depth_m: np.ndarray, mask: np.ndarray, *, max_px: float) -> np.ndarray:
     """Give silhouette regions without any depth the depth of the nearest filled pixel.
 
@@ -478,6 +502,7 @@ def fill_orphans(depth_m: np.ndarray, mask: np.ndarray, *, max_px: float) -> np.
     -------
     ndarray (H, W), the dtype of ``depth_m``
     """
+    _finite("max_px", max_px, lo=0.0)
     d = np.asarray(depth_m)
     m = np.asarray(mask, bool)
     empty = m & ~(d > 0)
@@ -491,11 +516,9 @@ def fill_orphans(depth_m: np.ndarray, mask: np.ndarray, *, max_px: float) -> np.
         return d
     dist, near = cv2.distanceTransformWithLabels((~(d > 0)).astype(np.uint8), cv2.DIST_L2, 5,
                                                  labelType=cv2.DIST_LABEL_PIXEL)
-    # The filled pixel each label of the transform stands for
-    fy, fx = np.nonzero(~((~(d > 0)).astype(np.uint8).astype(bool)))
-    src = np.zeros(int(near.max()) + 1, np.int64)
-    # labels are numbered in row-major scan order of the zero (filled) pixels
-    src[1:len(fy) + 1] = np.arange(len(fy))
+    # The filled pixel each label of the transform stands for: labels number the zero pixels of
+    # its input (the filled ones) 1…N in row-major order, as np.nonzero lists them
+    fy, fx = np.nonzero(d > 0)
     out = d.copy()
     ys, xs = np.nonzero(orphan[lab])
     lb = lab[ys, xs]
@@ -505,7 +528,7 @@ def fill_orphans(depth_m: np.ndarray, mask: np.ndarray, *, max_px: float) -> np.
         y, x = ys[sel][i], xs[sel][i]
         if dist[y, x] > max_px:
             continue
-        k = src[near[y, x]]
+        k = near[y, x] - 1
         out[ys[sel], xs[sel]] = d[fy[k], fx[k]]
     return out
 
@@ -933,9 +956,18 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
         raise ValueError(f"densify: unknown method {method!r}; known methods: "
                          f"{', '.join(sorted(DENSIFY_METHODS))}")
     d, m = _check(sparse_depth_m, mask, rgb, confidence)
+    _finite("orphan_reach_lines", orphan_reach_lines, lo=0.0, lo_open=True, none_ok=True)
+    if candidates is not None:
+        _finite("candidate_rounds", candidate_rounds, lo=0.0)
+        _finite("candidate_tol_m", candidate_tol_m, lo=0.0)
+        _finite("candidate_margin_m", candidate_margin_m, lo=0.0)
+        _finite("candidate_min_pixels", candidate_min_pixels, lo=1.0)
+        _finite("candidate_min_fraction", candidate_min_fraction, lo=0.0, hi=1.0)
+        _finite("candidate_confidence", candidate_confidence, lo=0.0, lo_open=True, hi=1.0)
+        _finite("candidate_reach_lines", candidate_reach_lines, lo=0.0, lo_open=True, none_ok=True)
     h, w = m.shape
     out = np.zeros((h, w), np.float32)
-    details = {"samples": np.zeros((h, w), np.float32)}
+    details = {"samples": np.zeros((h, w), np.float32), "accepted_hypotheses": 0}
     done = (lambda: (out, details)) if return_details else (lambda: out)
     # Work on the mask's bounding box grown by a pixel, so that a run reaching the crop's edge
     # is one reaching the image border
@@ -976,7 +1008,7 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
             e &= zc[cands.v, cands.u] <= 0  # an identified sample keeps its pixel
             if not e.any():
                 break
-            n_acc += int(acc.sum())
+            n_acc += int(np.unique(cands.hypothesis[e]).size)
             done_seg[cands.segment[e]] = True
             buf = np.full(zc.shape, np.inf)
             np.minimum.at(buf, (cands.v[e], cands.u[e]), cands.z_m[e])

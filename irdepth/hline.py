@@ -830,8 +830,10 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         band on a limb is still a bright bar in the frame itself, whereas static structure
         that the subject uncovers is a bar in one of the other frames too. These candidates
         skip the band-shape tests and are used only where no residual candidate is left
-        within a row; their centre is the residual's centroid. False: the residual's candidates there must pass
-        ``own_ratio`` instead (the former behaviour).
+        within a row; their centre is the residual's centroid, and they skip the saturation
+        test too (they come from the frame's own response, which shows no band where the
+        frame is clipped). Either way the residual's candidates in the moving part must pass
+        ``own_ratio``; False: those are the only candidates there (the former behaviour).
     motion_window_px : int, keyword-only
         Square window (pixels) of the maximum of the other frames' own responses (default 3;
         1: the same pixel, more of the subject's band (walk 640×480: 0.75 against 0.74) but
@@ -844,7 +846,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         light, so the band is in the residual too, if weakened by the motion; a bar of the
         subject's shading that the other frames show darker elsewhere is not.
     own_ratio : float, keyword-only
-        With ``moving_own`` False: in the moving part a residual candidate also needs the
+        In the moving part a residual candidate also needs the
         frame's own two-sided response (within a row) to be at least this share of the
         residual's (default 0.5).
     low_level, low_width : float, keyword-only
@@ -973,7 +975,6 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                                       sresp[np.clip(r2 + 1, 0, H - 1), c2])
                     new = rsup >= float(own_residual) * soe[r2, c2]
                     r2, c2 = r2[new], c2[new]
-                soe_c = _smooth_rows(oe, float(centre_smooth_px))
         if _trace is not None:
             _trace["motion"] = (np.concatenate([rr] + ([r2] if r2 is not None else [])),
                                 np.concatenate([cc] + ([c2] if c2 is not None else [])))
@@ -1086,9 +1087,6 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     # Sub-pixel centre: centroid of the residual's band (of the response without other frames).
     if res is not None:
         out[cols] = _centroid(rs, rows, cols, h)
-        fo = srcs == 1
-        if fo.any():
-            out[cols[fo]] = _centroid(rs, rows[fo], cols[fo], h)
         # A band whose brightness steps inside it: the middle of its extent.
         low = np.isfinite(mids)
         out[cols[low]] = mids[low]

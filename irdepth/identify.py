@@ -53,6 +53,7 @@ fixed and seed the next frames.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass, field, fields
@@ -142,8 +143,10 @@ class IdentifyConfig:
     """H-line columns on each side fitted by a line to place the crossing."""
     cross_fit_rows: int = 4
     """V-line rows on each side fitted by a line to place the crossing."""
-    bridge_gap_px: int = 12
-    """V-line pieces above and below the laser band are one line across a gap up to this."""
+    bridge_gap_px: int | None = None
+    """V-line pieces above and below the laser band are one line across a gap up to this many
+    rows; None: 12, the default band's 7.5 px plus its blurred edges (``irdepth reconstruct``
+    sets it from the band height it measures)."""
     bridge_col_px: float = 1.0
     """…if the lower piece starts within this many columns of the upper piece's extrapolation."""
 
@@ -151,8 +154,8 @@ class IdentifyConfig:
     link_max_shift: float = 0.3
     """Largest column shift of a line between frames, as a fraction of the spacing. A stripe edge
     moves in the image only as its surface moves in depth (the pattern is static): with the
-    default rig 0.3 spacings (about 5 px) is a depth change of about 9 cm per frame at 2.5 m,
-    2.6 m/s. Occluding contours inside the subject (an arm's side against the torso) move with
+    default rig (fx 580 px, Sx 0.45 m) 0.3 spacings (about 4.8 px) is a depth change of about
+    11 cm per frame at 2.5 m, 3.4 m/s. Occluding contours inside the subject (an arm's side against the torso) move with
     the limb's sideways motion, mostly farther: a tighter limit keeps them from inheriting a
     stripe edge's plane. Measured on the simulated walk (640×480, 4 s, real features): 0.4 →
     0.3 takes gross errors from 5.7 % to 4.6 % for 1.4 points of identified fraction."""
@@ -991,6 +994,8 @@ class Identifier:
     def __init__(self, rig: Rig, config: IdentifyConfig = IdentifyConfig()):
         if not isinstance(config, IdentifyConfig):
             raise InputError(f"Identifier: config must be an IdentifyConfig, got {type(config).__name__}")
+        if config.bridge_gap_px is None:
+            config = dataclasses.replace(config, bridge_gap_px=12)
         self.rig, self.cfg = rig, config
         if config.causal:
             self.lag = 0

@@ -111,7 +111,21 @@ class OutputWriter:
         _atomic_bytes(p, data)
 
     def write_summary(self, summary: dict) -> None:
-        _atomic_bytes(self.out / "summary.json", json.dumps(summary, indent=1, default=_json_default).encode())
+        """``summary.json``: strict JSON, a number that is not finite written as null."""
+        _atomic_bytes(self.out / "summary.json",
+                      json.dumps(_finite_json(summary), indent=1, default=_json_default,
+                                 allow_nan=False).encode())
+
+
+def _finite_json(o):
+    """A copy of nested dicts/lists with NaN and ±inf floats replaced by None."""
+    if isinstance(o, dict):
+        return {k: _finite_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite_json(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    return o
 
 
 def _json_default(o):

@@ -37,9 +37,10 @@ from irdepth.hplane import hline_depth_m
 from irdepth.output import OutputWriter
 from irdepth.project import project_candidates_to_vis, project_lines_to_vis
 from irdepth.recording import Recording
+from irdepth.silhouette import CLOSE_PX, THRESHOLD as SIL_THRESHOLD
 from irdepth.silhouette import background_model, background_noise_dn, ir_silhouette, stripe_period_px
 from irdepth.vis_silhouette import vis_background, vis_silhouette
-from irdepth.vlines import detect_vlines
+from irdepth.vlines import EDGE_THRESHOLD, STRENGTH_WINDOW_PX, detect_vlines
 
 
 @dataclass(frozen=True)
@@ -128,6 +129,22 @@ def _line_samples(fl: FrameLines, z: np.ndarray, rig, silhouette: np.ndarray | N
             np.concatenate(depth), np.concatenate(conf).astype(np.float32))
 
 
+def _check_config(config: ReconstructConfig) -> None:
+    """One-line InputError for a setting no stage can use."""
+    def bad(name, why):
+        raise InputError(f"ReconstructConfig.{name}: {why}, got {getattr(config, name)!r}")
+
+    h = config.laser_height_px
+    if h is not None and not (isinstance(h, (int, float)) and math.isfinite(h) and h >= 0.5):
+        bad("laser_height_px", "must be None (measured) or a band height of at least 0.5 px")
+    n = config.laser_height_frames
+    if isinstance(n, bool) or not isinstance(n, int) or n < 3:
+        bad("laser_height_frames", "must be an integer of at least 3")
+    r = config.noise_ref_dn
+    if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
+        bad("noise_ref_dn", "must be a positive number of DN")
+
+
 def _laser_height(rec: Recording, config: ReconstructConfig, start: int, stop: int
                   ) -> tuple[float, bool]:
     """The band height to use, and whether it was measured (config.laser_height_px None)."""
@@ -144,23 +161,25 @@ def _laser_height(rec: Recording, config: ReconstructConfig, start: int, stop: i
     return (float(h), True) if ok else (HEIGHT_PX, False)
 
 
-def _capture_tuning(rec: Recording, bg_ir: np.ndarray, config: ReconstructConfig) -> dict:
+def _capture_tuning(bg_frames, bg_ir: np.ndarray, config: ReconstructConfig) -> dict:
     """Detector settings scaled to the capture (see ``ReconstructConfig.adapt``); the defaults
-    where switched off or where the background frames do not tell."""
+    where switched off or where the background frames do not tell (``noise_dn`` and
+    ``stripe_period_px`` are then None)."""
     noise = period = float("nan")
     if config.adapt:
-        noise = background_noise_dn(rec.background_ir())
+        noise = background_noise_dn(bg_frames)
         period = stripe_period_px(bg_ir)
     scale = max(1.0, noise / config.noise_ref_dn) if np.isfinite(noise) and config.noise_ref_dn > 0 else 1.0
-    close = 9
-    window = 16
+    close = CLOSE_PX
+    window = STRENGTH_WINDOW_PX
     if np.isfinite(period):
         close = int(round(0.5 * period)) + 1   # a little more than a dark stripe
         close += 1 - close % 2
         window = int(round(period))
-    return dict(noise_dn=noise, stripe_period_px=period, threshold_scale=scale,
-                hline_threshold=HLINE_THRESHOLD * scale, sil_threshold=4.0 * scale, edge_threshold=3.0 * scale,
-                close_px=close, strength_window_px=window)
+    return dict(noise_dn=noise if np.isfinite(noise) else None,
+                stripe_period_px=period if np.isfinite(period) else None, threshold_scale=scale,
+                hline_threshold=HLINE_THRESHOLD * scale, sil_threshold=SIL_THRESHOLD * scale,
+                edge_threshold=EDGE_THRESHOLD * scale, close_px=close, strength_window_px=window)
 
 
 def _inside_pattern(vl, period_px: float, max_gap: float = 1.25) -> np.ndarray:
@@ -187,7 +206,7 @@ def _inside_pattern(vl, period_px: float, max_gap: float = 1.25) -> np.ndarray:
 
 
 def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identifier, rig,
-                         config: ReconstructConfig, period_px: float = 16.0):
+                         config: ReconstructConfig, period_px: float):
     """The unidentified V-line pixels for the VIS stage: as silhouette evidence (those inside the
     stripe pattern, :func:`_inside_pattern`, at the frame's median line depth) and as plane
     hypotheses (every trusted catalogue plane of the line's polarity). (None, None) where
@@ -200,7 +219,7 @@ def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identif
     if not pix.any():
         return None, None
     extra = cands = None
-    if config.line_evidence and len(depth_m):
+    if config.line_evidence and len(depth_m) and np.isfinite(period_px) and period_px > 0:
         ev = pix & _inside_pattern(vl, period_px)
         if ev.any():
             z0 = np.full(int(ev.sum()), float(np.median(depth_m)))
@@ -257,21 +276,24 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         from irdepth.errors import InputError
 
         raise InputError(f"{rec.path}: frame range {start}:{stop} is empty (the recording has {rec.n_ir} IR frames)")
+    _check_config(config)
     icfg = dataclasses.replace(config.identify, causal=config.causal)
     timer = _Timer()
     t_start = time.perf_counter()
 
     with timer("background"):
-        bg_ir = background_model(rec.background_ir())
+        bg_frames = rec.background_ir()
+        bg_ir = background_model(bg_frames)
         bg_vis = vis_background(rec.background_vis())
         laser_h, laser_h_measured = _laser_height(rec, config, start, stop)
-        tune = _capture_tuning(rec, bg_ir, config)
-    period = tune["stripe_period_px"] if np.isfinite(tune["stripe_period_px"]) else 16.0
+        tune = _capture_tuning(bg_frames, bg_ir, config)
+        del bg_frames
     # Gaps the band cuts into a V-line: its height plus its blurred edges (12 rows at 7.5 px).
     band_gap = int(math.ceil(laser_h + 4.5))
-    if icfg.bridge_gap_px == IdentifyConfig.bridge_gap_px:
+    if icfg.bridge_gap_px is None:
         icfg = dataclasses.replace(icfg, bridge_gap_px=band_gap)
     ident = Identifier(rig, icfg)
+    row_step = rig.vis_camera.fy_px / rig.ir_camera.fy_px   # VIS rows per IR row
     per_frame: list[dict] = []
     n_vis_total = sum(1 for k in range(rec.n_vis) if start <= rec.ir_frame_of_vis(k) < stop)
     sheet_every = max(1, n_vis_total // 6)
@@ -300,11 +322,12 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                 rgb = rec.vis_frame(k)
             with timer("project"):
                 sp, spc = project_lines_to_vis(rows, cols, depth, rig, confidence=conf)
+                period = tune["stripe_period_px"] or ident.spacing_px  # NaN: no evidence
                 extra, cands = _unidentified_to_vis(fl, vl, depth, ident, rig, config,
                                                     period_px=period)
             with timer("vis_silhouette"):
                 vmask = vis_silhouette(rgb, bg_vis, sparse_depth_m=sp, remove_shadow=config.remove_shadow,
-                                       extra_evidence=extra)
+                                       extra_evidence=extra, evidence_row_step_px=row_step)
             with timer("densify"):
                 kw = {} if config.densify_method is None else {"method": config.densify_method}
                 dense = densify(sp, vmask, rgb=rgb, confidence=spc, focal_px=rig.vis_camera.fx_px,

@@ -9,10 +9,11 @@ several fall on one pixel (a z-buffer). The sparse image holds the VIS camera's 
 """
 from __future__ import annotations
 
-import numpy as np
-
+import math
 from dataclasses import dataclass
 from typing import Mapping
+
+import numpy as np
 
 from irdepth.errors import InputError
 from irdepth.rig import Rig
@@ -246,6 +247,11 @@ def project_candidates_to_vis(rows, cols_px, segment, polarity, planes: Mapping[
         raise InputError(f"project_candidates_to_vis: polarity must be one-dimensional, got "
                          f"shape {pol.shape}")
     n_seg = len(pol)
+    if n_seg and not np.isin(pol, (-1, 1)).all():
+        raise InputError("project_candidates_to_vis: polarity must be +1 or -1 for every segment")
+    if not (math.isfinite(min_depth_m) and math.isfinite(max_depth_m) and 0 <= min_depth_m < max_depth_m):
+        raise InputError(f"project_candidates_to_vis: need 0 <= min_depth_m < max_depth_m, got "
+                         f"{min_depth_m!r} and {max_depth_m!r}")
     if n and (seg.min() < 0 or seg.max() >= n_seg):
         raise InputError(f"project_candidates_to_vis: segment indices must lie in 0…{n_seg - 1}")
     counts = np.bincount(seg, minlength=n_seg) if n else np.zeros(n_seg, np.int64)

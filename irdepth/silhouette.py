@@ -33,6 +33,11 @@ from irdepth.errors import InputError
 from irdepth.hline import HEIGHT_PX, band_mask, check_mask, to_float_frame
 from irdepth.types import HLine
 
+THRESHOLD = 4.0
+"""Default least blurred |frame − background| of the IR silhouette, 8-bit DN."""
+CLOSE_PX = 9
+"""Default width of the silhouette's closing along rows (a little more than half a 16 px period)."""
+
 __all__ = ["background_model", "background_noise_dn", "stripe_period_px", "ir_silhouette"]
 
 
@@ -127,6 +132,9 @@ def stripe_period_px(background, *, min_period_px: float = 4.0, min_peak_ratio: 
     float
         The period in pixels; NaN if the image shows no clear stripe pattern.
     """
+    for name, v, lo in (("min_period_px", min_period_px, 2.0), ("min_peak_ratio", min_peak_ratio, 1.0)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= lo):
+            raise InputError(f"stripe_period_px: {name} must be a number >= {lo:g}, got {v!r}")
     img = to_float_frame(background, "background")
     H, W = img.shape
     if W < 4 * min_period_px:
@@ -154,7 +162,7 @@ def _odd(n: int) -> int:
 
 
 def ir_silhouette(frame, background, *, hline: HLine | np.ndarray | None = None,
-                  threshold: float = 4.0, median_px: int = 3, close_px: int = 9,
+                  threshold: float = THRESHOLD, median_px: int = 3, close_px: int = CLOSE_PX,
                   min_area_px: int = 60, band_height_px: float = HEIGHT_PX,
                   band_margin_px: float = 2.0, thin_px: int = 20,
                   blur_px: float = 1.0) -> np.ndarray:

@@ -38,6 +38,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import cv2
 import numba
 import numpy as np
@@ -251,11 +253,20 @@ def _photometric_kernel(img, bg, thr2, a_min, a_max, cd_abs, cd_rel):
     return changed, shadow
 
 
-def _vertical_evidence(sparse_depth_m, min_rows: int) -> np.ndarray | None:
-    """Samples that are part of a vertical run of at least ``min_rows`` samples, (H, W) bool."""
+def _vertical_evidence(sparse_depth_m, min_rows: int, row_step_px: float = 1.0) -> np.ndarray | None:
+    """Samples that are part of a vertical run of at least ``min_rows`` IR rows, (H, W) bool.
+
+    ``row_step_px``: VIS rows between the projections of consecutive IR rows (the VIS camera's
+    fy over the IR camera's); a step of 1.5 or more first closes the gaps it leaves, and the
+    run is counted in IR rows."""
     if sparse_depth_m is None:
         return None
     has = (np.asarray(sparse_depth_m) > 0).astype(np.uint8)
+    step = float(row_step_px)
+    if step >= 1.5:  # below that a projected line has few gaps, and the opening bridges them
+        g = int(math.ceil(step)) + 1
+        has = cv2.morphologyEx(has, cv2.MORPH_CLOSE, np.ones((g, 1), np.uint8))
+        min_rows = int(math.ceil(min_rows * step))
     if min_rows > 1:
         has = cv2.morphologyEx(has, cv2.MORPH_OPEN, np.ones((int(min_rows), 1), np.uint8))
     return has.astype(bool)
@@ -322,7 +333,7 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
                    grow_max_dist_dn: float = 20.0,
                    max_hole_frac: float = 2e-4,
                    evidence_min_rows: int = 3,
-                   extra_min_rows: int = 8,
+                   extra_min_rows: int = 8, evidence_row_step_px: float = 1.0,
                    return_details: bool = False):
     """Foreground silhouette of a VIS frame, the subject's cast shadow removed.
 
@@ -394,6 +405,10 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
     extra_min_rows : int, default 8
         … and of ``extra_evidence`` only vertical runs at least this long (a short piece
         found at a contour is no stripe edge).
+    evidence_row_step_px : float, default 1
+        VIS rows between the projections of consecutive IR rows (VIS fy / IR fy): from 1.5
+        on (a VIS camera of much finer scale) the projected lines have gaps, which are closed
+        first, and the runs above are counted in IR rows.
     return_details : bool, default False
         Also return a dict of the intermediate masks (``changed``; with ``remove_shadow`` also
         ``shadow_candidate``, ``support`` and ``removed``) for inspection and measurement.
@@ -442,12 +457,15 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
     mask = changed
     # IR evidence: the V-lines only, vertical runs of at least evidence_min_rows samples. A
     # laser line drawn across the background (a one-pixel-high horizontal streak) is none.
-    evidence = _vertical_evidence(sparse_depth_m, evidence_min_rows)
+    if not (math.isfinite(float(evidence_row_step_px)) and evidence_row_step_px > 0):
+        raise InputError(f"evidence_row_step_px must be a positive number, got {evidence_row_step_px!r}")
+    evidence = _vertical_evidence(sparse_depth_m, evidence_min_rows, evidence_row_step_px)
     if extra_evidence is not None:
         if np.shape(extra_evidence) != model.shape:
             raise InputError(f"vis_silhouette: extra_evidence of shape {np.shape(extra_evidence)} "
                              f"does not match the frame's {model.shape}")
-        ex = _vertical_evidence(extra_evidence, max(evidence_min_rows, extra_min_rows))
+        ex = _vertical_evidence(extra_evidence, max(evidence_min_rows, extra_min_rows),
+                                evidence_row_step_px)
         evidence = ex if evidence is None else evidence | ex
     if remove_shadow:
         cand = cand.astype(bool)

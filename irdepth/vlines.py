@@ -104,7 +104,13 @@ SUBPIXEL_METHODS = ("gaussian", "parabola")
 # Edge pixels
 # ----------------------------------------------------------------------------------------------
 
-def edge_pixels(frame, *, threshold: float = 3.0, subpixel: str = "gaussian"):
+EDGE_THRESHOLD = 3.0
+"""Default least edge strength of a V-line pixel, 8-bit DN per pixel."""
+STRENGTH_WINDOW_PX = 16
+"""Default reach of the weak-segment test, pixels (one 16 px stripe period)."""
+
+
+def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "gaussian"):
     """Edge pixels of one frame: thinned horizontal-gradient maxima with sub-pixel column.
 
     Parameters
@@ -533,7 +539,7 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
                max_kink: float = 0.3, max_jump_px: float = 0.4, split_noise_z: float = 2.0,
                max_strength_step: float = 0.0, outline_px: float = 0.0,
                min_piece_px: int = 3, min_relative_strength: float = 0.2,
-               strength_window_px: int = 16) -> VLines:
+               strength_window_px: int = STRENGTH_WINDOW_PX) -> VLines:
     """Link edge pixels row to row into V-line segments of one polarity, then split them.
 
     Parameters
@@ -595,7 +601,7 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
         edge, mostly 2–11 rows long, becomes a segment of its own).
     min_relative_strength : float, keyword-only
         Least ratio of a segment's median strength to the median, along it, of the strongest
-        edge pixel nearby (``strength_window_px``); weaker segments are dropped (default 0.3;
+        edge pixel nearby (``strength_window_px``); weaker segments are dropped (default 0.2;
         0 = keep all; needs ``strength``). A stripe edge is about as strong as its neighbours
         of the same surface; the border of a cast shadow, texture and pieces of the outline
         are much weaker (walk: 80 of 20 900 pixels of pure segments dropped, 2 600 of 8 000 of
@@ -642,8 +648,9 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
     r, c, p, st = r[order], c[order], p[order], st[order]
     sp = _split_args(ins, split, split_window_rows, split_min_window_rows, max_kink,
                      max_jump_px, split_noise_z, max_strength_step, outline_px, min_piece_px)
-    weak = _weak_args(min_relative_strength, strength_window_px) if strength is not None \
-        else None
+    weak = _weak_args(min_relative_strength, strength_window_px)  # checked even when unused
+    if strength is None:
+        weak = None
     return _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_rows,
                  band_gap_rows, max_strength_ratio if strength is not None else 0.0,
                  min_length_px, split=sp, weak=weak)
@@ -710,8 +717,7 @@ def _relative_strength(r, c, st, seg, shape, window_px):
     # Only the box that holds the pixels; the maximum filter as two 1-D passes.
     r0, r1, c0, c1 = int(r.min()), int(r.max()) + 1, int(ci.min()), int(ci.max()) + 1
     img = np.zeros((r1 - r0, c1 - c0), np.float32)
-    o = np.argsort(st, kind="stable")
-    img[r[o] - r0, ci[o] - c0] = st[o]  # of pixels rounding to one place, the strongest last
+    np.maximum.at(img, (r - r0, ci - c0), st.astype(np.float32))  # the strongest of one place
     w = int(window_px)
     local = cv2.dilate(img, np.ones((1, 2 * w + 1), np.uint8))
     local = cv2.dilate(local, np.ones((w + 1 if w % 2 == 0 else w, 1), np.uint8))
@@ -779,7 +785,7 @@ def _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_r
     pol = p[start[:-1]] if n else np.zeros(0, np.int8)
     return VLines(row=r.astype(np.int32), col_px=c, start=start, polarity=pol.astype(np.int8))
 
-def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, threshold: float = 3.0,
+def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, threshold: float = EDGE_THRESHOLD,
                   subpixel: str = "gaussian", link_px: float = 1.0, start_link_px: float = 1.5,
                   max_slope: float = 3.0, max_gap_rows: int = 1, band_gap_rows: int = 12,
                   max_strength_ratio: float = 2.5, min_length_px: int = 8,
@@ -788,7 +794,7 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
                   max_kink: float = 0.3, max_jump_px: float = 0.4, split_noise_z: float = 2.0,
                   max_strength_step: float = 0.0, outline_px: float = 0.0,
                   min_piece_px: int = 3, min_relative_strength: float = 0.2,
-                  strength_window_px: int = 16) -> VLines:
+                  strength_window_px: int = STRENGTH_WINDOW_PX) -> VLines:
     """V-line segments of one IR frame, clipped to its silhouette.
 
     Parameters

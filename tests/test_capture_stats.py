@@ -62,12 +62,30 @@ def test_noise_doubles_with_the_simulators_noise(captures):
 def test_tuning_follows_the_capture(captures):
     cfg = ReconstructConfig()
     rec16, rec24, noisy = captures["p16"], captures["p24"], captures["noisy"]
-    t16 = _capture_tuning(rec16, background_model(rec16.background_ir()), cfg)
-    t24 = _capture_tuning(rec24, background_model(rec24.background_ir()), cfg)
-    tn = _capture_tuning(noisy, background_model(noisy.background_ir()), cfg)
+    def tune(rec, c=cfg):
+        b = rec.background_ir()
+        return _capture_tuning(b, background_model(b), c)
+
+    t16, t24, tn = tune(rec16), tune(rec24), tune(noisy)
     # the default capture keeps the default settings exactly
     assert (t16["close_px"], t16["strength_window_px"], t16["sil_threshold"]) == (9, 16, 4.0)
     assert (t24["close_px"], t24["strength_window_px"]) == (13, 24)
     assert tn["threshold_scale"] > 1.3 and tn["sil_threshold"] == pytest.approx(4.0 * tn["threshold_scale"])
-    off = _capture_tuning(rec24, background_model(rec24.background_ir()), dataclasses.replace(cfg, adapt=False))
-    assert (off["close_px"], off["threshold_scale"]) == (9, 1.0)
+    off = tune(rec24, dataclasses.replace(cfg, adapt=False))
+    assert (off["close_px"], off["threshold_scale"], off["stripe_period_px"]) == (9, 1.0, None)
+
+
+def test_bad_settings_give_one_line(captures):
+    from irdepth.errors import InputError
+
+    with pytest.raises(InputError, match="stripe_period_px: min_period_px"):
+        stripe_period_px(np.zeros((H, W), np.float32), min_period_px=0)
+    from irdepth.output import OutputWriter
+    from irdepth.pipeline import reconstruct
+
+    for kw, key in ((dict(laser_height_px=float("nan")), "laser_height_px"),
+                    (dict(laser_height_frames=1), "laser_height_frames"),
+                    (dict(noise_ref_dn=-1.0), "noise_ref_dn")):
+        with pytest.raises(InputError, match=f"ReconstructConfig.{key}"):
+            reconstruct(captures["p16"], OutputWriter(captures["p16"].path.parent / f"o_{key}"),
+                        config=ReconstructConfig(**kw))

@@ -544,3 +544,29 @@ def test_silhouette_refuses_wrong_extra_evidence(background):
     h, w = background.shape
     with pytest.raises(InputError, match=r"extra_evidence of shape \(3, 3\) does not match"):
         vis_silhouette(np.zeros((h, w, 3), np.uint8), background, extra_evidence=np.zeros((3, 3)))
+
+
+def test_new_densify_settings_are_checked():
+    from irdepth.densify import densify, fill_orphans
+    from irdepth.errors import InputError
+
+    m = np.zeros((60, 80), bool)
+    m[10:50, 10:70] = True
+    with pytest.raises(InputError, match="max_px"):
+        fill_orphans(np.zeros((60, 80)), m, max_px=float("nan"))
+    with pytest.raises(InputError, match="orphan_reach_lines"):
+        densify(np.zeros((60, 80)), m, orphan_reach_lines=-3)
+    # the details have the same keys whether or not there is anything to interpolate
+    assert set(densify(np.zeros((60, 80)), m, return_details=True)[1]) == {"samples", "accepted_hypotheses"}
+
+
+def test_evidence_from_a_finer_vis_camera_is_kept():
+    # A vertical IR line of 120 rows lands on every second row of a VIS camera of twice the
+    # scale: with the row step given, it is still one vertical run of evidence.
+    from irdepth.vis_silhouette import _vertical_evidence
+
+    sp = np.zeros((300, 100), np.float32)
+    sp[20:260:2, 50] = 2.5
+    assert _vertical_evidence(sp, 8).sum() == 0
+    ev = _vertical_evidence(sp, 8, row_step_px=2.0)
+    assert ev[22:256, 50].all() and 234 <= ev.sum() <= 240  # the run's ends within 2 rows

@@ -160,3 +160,12 @@ def test_line_evidence_keeps_edges_inside_the_stripe_pattern():
     # the first has no left neighbour, the lone edge none within 20 px, the one before it
     # none on its right
     assert per_line == [False, True, True, True, True, False, False]
+
+
+def test_summary_is_strict_json_when_nothing_is_measured(rec_path, tmp_path):
+    # adapt off: the noise and the stripe period are unknown, written as null (not NaN)
+    reconstruct(Recording(rec_path), OutputWriter(tmp_path / "s"),
+                config=ReconstructConfig(adapt=False, preview=False))
+    text = (tmp_path / "s" / "summary.json").read_text()
+    s = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
+    assert s["capture"]["noise_dn"] is None and s["capture"]["stripe_period_px"] is None
