@@ -63,6 +63,9 @@ class ReconstructConfig:
     ``noise_ref_dn`` (never below their defaults), and the sizes tied to the stripe period
     (the silhouette's closing across dark stripes, the V-lines' strength window) with the
     period (:func:`irdepth.silhouette.background_noise_dn`, :func:`~irdepth.silhouette.stripe_period_px`)."""
+    read_ahead: int = 2
+    """IR frames whose features a second thread computes ahead of identification (0: one
+    thread)."""
     noise_ref_dn: float = 2.1
     """Camera noise (8-bit DN) at which the detectors' default thresholds were set: the simulator's
     default, measured by :func:`irdepth.silhouette.background_noise_dn`."""
@@ -129,6 +132,55 @@ def _line_samples(fl: FrameLines, z: np.ndarray, rig, silhouette: np.ndarray | N
             np.concatenate(depth), np.concatenate(conf).astype(np.float32))
 
 
+def _ahead(stream, *, depth: int):
+    """Iterate ``stream`` in a worker thread, ``depth`` items ahead (0: in this thread).
+
+    An exception in the worker is raised here, at the item it stopped at; leaving the loop
+    early (an exception here) stops the worker at its next item."""
+    if depth <= 0:
+        yield from stream
+        return
+    import queue
+    import threading
+
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+    done = object()
+
+    def put(msg) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(msg, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work():
+        try:
+            for item in stream:
+                if not put(("item", item)):
+                    return
+            put(("end", done))
+        except BaseException as e:  # handed to the consumer
+            put(("error", e))
+
+    t = threading.Thread(target=work, name="irdepth-features", daemon=True)
+    t.start()
+    try:
+        while True:
+            kind, item = q.get()
+            if kind == "item":
+                yield item
+            elif kind == "error":
+                raise item
+            else:
+                return
+    finally:
+        stop.set()
+        t.join(timeout=5.0)
+
+
 def _check_config(config: ReconstructConfig) -> None:
     """One-line InputError for a setting no stage can use."""
     def bad(name, why):
@@ -140,6 +192,9 @@ def _check_config(config: ReconstructConfig) -> None:
     n = config.laser_height_frames
     if isinstance(n, bool) or not isinstance(n, int) or n < 3:
         bad("laser_height_frames", "must be an integer of at least 3")
+    k = config.read_ahead
+    if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+        bad("read_ahead", "must be an integer >= 0")
     r = config.noise_ref_dn
     if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
         bad("noise_ref_dn", "must be a positive number of DN")
@@ -359,7 +414,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
 
     # The H-line of frame j is cleaned with two other frames (the XOR step): offline frames j-1
     # and j+1 (at the ends of the range, the two nearest), causally frames j-1 and j-2.
-    def process(j, frame, mask, resp, others):
+    def features(j, frame, mask, resp, others):
         with timer("hline"):
             kw = {}
             if len(others) >= 1:
@@ -375,10 +430,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             vl = detect_vlines(frame, sil, hline=hl, band_height_px=laser_h,
                                band_gap_rows=band_gap, threshold=tune["edge_threshold"],
                                strength_window_px=tune["strength_window_px"])
-        with timer("identify"):
-            finals = ident.push(j, hl, vl, sil)
-        for fl in finals:
-            emit(fl)
+        return j, hl, vl, sil
 
     silhouettes: dict[int, np.ndarray] = {}
 
@@ -390,32 +442,43 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             cand = [j - 1, j + 1] if start < j < last else ([j + 1, j + 2] if j == start else [j - 1, j - 2])
         return [c for c in cand if start <= c <= last]
 
-    recent: dict[int, tuple] = {}  # the last few frames: index -> (frame, mask, response)
-    pending = deque()              # frames read but not yet processed (offline only)
-    it = rec.iter_ir(start, stop)
-    while True:
-        with timer("read_ir"):
-            item = next(it, None)
-        if item is None:
-            break
-        i, frame = item
-        with timer("hline"):
-            mask, resp = hline_candidates(frame, height_px=laser_h, threshold=tune["hline_threshold"])
-        recent[i] = (frame, mask, resp)
-        pending.append(i)
-        # Offline, frame j is ready once the frames that clean it have been read (j+1, or j+2 for
-        # the first frame); causally at once.
-        while pending and (config.causal or max(others_of(pending[0], stop - 1), default=-1) <= i):
+    def feature_stream():
+        """(j, hline, vlines, silhouette) of every IR frame of the range, in order."""
+        recent: dict[int, tuple] = {}  # the last few frames: index -> (frame, mask, response)
+        pending = deque()              # frames read but not yet processed (offline only)
+        it = rec.iter_ir(start, stop)
+        while True:
+            with timer("read_ir"):
+                item = next(it, None)
+            if item is None:
+                break
+            i, frame = item
+            with timer("hline"):
+                mask, resp = hline_candidates(frame, height_px=laser_h, threshold=tune["hline_threshold"])
+            recent[i] = (frame, mask, resp)
+            pending.append(i)
+            # Offline, frame j is ready once the frames that clean it have been read (j+1, or
+            # j+2 for the first frame); causally at once.
+            while pending and (config.causal or max(others_of(pending[0], stop - 1), default=-1) <= i):
+                j = pending.popleft()
+                yield features(j, *recent[j], [recent[o][2] for o in others_of(j, stop - 1)])
+            for old in [k for k in recent if k < i - 3]:
+                del recent[old]
+        last = max(recent) if recent else start
+        while pending:  # the last frames of the range
             j = pending.popleft()
-            process(j, *recent[j], [recent[o][2] for o in others_of(j, stop - 1)])
-        for old in [k for k in recent if k < i - 3]:
-            del recent[old]
+            yield features(j, *recent[j], [recent[o][2] for o in others_of(j, last) if o in recent])
+
+    # The IR features of the next frames are computed in a second thread while this one
+    # identifies, densifies and writes (the compiled kernels and OpenCV release the GIL); the
+    # queue is short, so memory stays bounded, and the frames come in order.
+    for j, hl, vl, sil in _ahead(feature_stream(), depth=config.read_ahead):
+        with timer("identify"):
+            finals = ident.push(j, hl, vl, sil)
+        for fl in finals:
+            emit(fl)
         if on_frame is not None:
-            on_frame(i)
-    last = max(recent) if recent else start
-    while pending:  # the last frames of the range
-        j = pending.popleft()
-        process(j, *recent[j], [recent[o][2] for o in others_of(j, last) if o in recent])
+            on_frame(j)
     with timer("identify"):
         finals = ident.flush()
     for fl in finals:

@@ -169,3 +169,22 @@ def test_summary_is_strict_json_when_nothing_is_measured(rec_path, tmp_path):
     text = (tmp_path / "s" / "summary.json").read_text()
     s = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     assert s["capture"]["noise_dn"] is None and s["capture"]["stripe_period_px"] is None
+
+
+def test_a_frame_that_fails_to_decode_mid_run_stops_it_with_one_line(rec_path, tmp_path, capsys):
+    # The IR features run ahead in a second thread: an error there must still reach the
+    # caller as the reader's one-line error, and leave no complete-looking output behind.
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(rec_path, bad)
+    f = bad / "ir" / "000010.png"
+    data = bytearray(f.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 64] = bytes(64)  # header and tail intact, the image data broken
+    f.write_bytes(bytes(data))
+    assert cli_main(["reconstruct", str(bad), "-o", str(tmp_path / "o"), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and ("000010" in err or "frame 10" in err), err
+    s = json.loads((tmp_path / "o" / "summary.json").read_text()) if (tmp_path / "o" / "summary.json").exists() else {"complete": False}
+    assert s["complete"] is False
