@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from irdepth import hline as hl
+from irdepth.evaluate import hline_part_counts
 from irdepth.recording import Recording
 
 STAGES = ("peaks", "motion", "shape", "curves", "final")
@@ -91,14 +92,9 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
             st[f"fg_{s}"] += int(hit[cols].sum())
         st["fg_final"] += int((np.abs(row[cols] - cen) <= tol_px).sum())
         st["fg_anywhere"] += int(np.isfinite(row[cols]).sum())
-        bcols, bcen = truth["bg"]
-        st["bg_cols"] += len(bcols)
-        st["bg_hit"] += int((np.abs(row[bcols] - bcen) <= tol_px).sum())
-        near = cv2.dilate(laser.view(np.uint8), np.ones((5, 1), np.uint8)) > 0
-        fc = np.flatnonzero(np.isfinite(row))
-        fr = np.clip(np.rint(row[fc]).astype(int), 0, laser.shape[0] - 1)
-        st["found"] += len(fc)
-        st["false"] += int((~near[fr, fc]).sum())
+        pc = hline_part_counts(row, laser, rec.gt_ir_mask(i), tol_px=tol_px)
+        for k in ("bg_cols", "bg_hit", "found", "false"):
+            st[k] += pc[k]
     f = max(st["fg_cols"], 1)
     out = dict(rec=str(rec_path), frames=n_loc,
                fg_recall=round(st["fg_final"] / f, 4),

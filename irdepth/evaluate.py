@@ -680,3 +680,51 @@ def vline_purity_metrics(rows, cols_px, start, polarity, true_rows, true_cols, t
                 impure_pixel_fraction=imp_pix / n_pix if n_pix else 0.0,
                 off_pixels=int((length - best)[imp].sum()), n_no_edge=int((best == 0).sum()),
                 no_edge_pixels=int(length[best == 0].sum()), impurity=impurity)
+
+
+def hline_part_counts(found_rows: np.ndarray, laser: np.ndarray, foreground: np.ndarray, *,
+                      tol_px: float = 1.5, near_px: int = 2) -> dict:
+    """H-line of one frame against the lit laser band, on the subject and on the background.
+
+    Parameters
+    ----------
+    found_rows : ndarray (W,) float
+        The found centre row per column (NaN: none).
+    laser : ndarray (H, W) bool
+        Pixels lit by the laser band (``gt/ir_laser``).
+    foreground : ndarray (H, W) bool
+        The subject (``gt/ir_mask``).
+    tol_px : float
+        A column is a hit where the found row is within this of the centroid of the lit band
+        on that part of the column.
+    near_px : int
+        A found column is false where no lit pixel lies within this many rows of it.
+
+    Returns
+    -------
+    dict
+        Counts (sum them over frames): ``fg_cols``/``fg_hit`` (columns with the band on the
+        subject, and hits there), ``bg_cols``/``bg_hit`` (the same on the rest), ``found`` and
+        ``false`` (found columns with no lit pixel near).
+    """
+    f = np.asarray(found_rows, np.float64)
+    laser = np.asarray(laser, bool)
+    fg = np.asarray(foreground, bool)
+    H = laser.shape[0]
+    rows = np.arange(H, dtype=np.float64)[:, None]
+    out = {}
+    for key, sel in (("fg", laser & fg), ("bg", laser & ~fg)):
+        n = sel.sum(axis=0)
+        cols = np.flatnonzero(n)
+        cen = (rows * sel).sum(axis=0)[cols] / n[cols]
+        out[f"{key}_cols"] = int(len(cols))
+        out[f"{key}_hit"] = int((np.abs(f[cols] - cen) <= tol_px).sum())
+    near = laser.copy()
+    for d in range(1, int(near_px) + 1):  # grown by near_px rows up and down
+        near[d:] |= laser[:-d]
+        near[:-d] |= laser[d:]
+    fc = np.flatnonzero(np.isfinite(f))
+    fr = np.clip(np.rint(f[fc]).astype(np.int64), 0, H - 1)
+    out["found"] = int(len(fc))
+    out["false"] = int((~near[fr, fc]).sum())
+    return out

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from irdepth.errors import InputError
+from irdepth.evaluate import hline_part_counts
 from irdepth.hline import hline_candidates, locate_hline
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
@@ -35,27 +36,15 @@ def objects(tmp_path_factory):
 
 def _measure(objects, **kw):
     path, rec, cands = objects
-    n_fg = hit_fg = n_bg = hit_bg = found = false = 0
-    rows = np.arange(H, dtype=np.float64)[:, None]
+    tot: dict = {}
     for i in range(1, rec.n_ir - 1):
-        laser, fg = _gt(path, "ir_laser", i), rec.gt_ir_mask(i)
         h = locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
                          next_response=cands[i + 1][1], **kw).row_px
-        for sel, key in ((laser & fg, "fg"), (laser & ~fg, "bg")):
-            n = sel.sum(axis=0)
-            cols = np.flatnonzero(n)
-            cen = (rows * sel).sum(axis=0)[cols] / n[cols]
-            ok = int((np.abs(h[cols] - cen) <= 1.5).sum())
-            if key == "fg":
-                n_fg, hit_fg = n_fg + len(cols), hit_fg + ok
-            else:
-                n_bg, hit_bg = n_bg + len(cols), hit_bg + ok
-        near = cv2.dilate(laser.view(np.uint8), np.ones((5, 1), np.uint8)) > 0
-        fc = np.flatnonzero(np.isfinite(h))
-        found += len(fc)
-        false += int((~near[np.clip(np.rint(h[fc]).astype(int), 0, H - 1), fc]).sum())
-    assert n_fg > 250 and n_bg > 2000  # the clip holds the subject's band
-    return dict(fg=hit_fg / n_fg, bg=hit_bg / n_bg, false=false / max(found, 1))
+        for k, v in hline_part_counts(h, _gt(path, "ir_laser", i), rec.gt_ir_mask(i)).items():
+            tot[k] = tot.get(k, 0) + v
+    assert tot["fg_cols"] > 250 and tot["bg_cols"] > 2000  # the clip holds the subject's band
+    return dict(fg=tot["fg_hit"] / tot["fg_cols"], bg=tot["bg_hit"] / tot["bg_cols"],
+                false=tot["false"] / max(tot["found"], 1))
 
 
 def test_fg_recall_at_least_0_77_false_at_most_1pct(objects):
