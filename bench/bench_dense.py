@@ -44,7 +44,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from irdepth.densify import DEFAULT_METHOD, DENSIFY_METHODS, densify
@@ -52,15 +51,6 @@ from irdepth.evaluate import dense_metrics, mask_metrics, true_line_samples
 from irdepth.project import project_lines_to_vis
 from irdepth.recording import Recording
 from irdepth.vis_silhouette import vis_background, vis_silhouette
-
-
-def read_gt_mask(rec: Recording, part: str, index: int) -> np.ndarray:
-    """One of the simulator's extra truth masks (gt/ir_laser, gt/ir_stripe_lit, gt/vis_shadow)."""
-    path = rec.path / "gt" / part / f"{index:06d}.png"
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise SystemExit(f"{path}: missing (a recording of irdepth's simulator is needed)")
-    return img > 0
 
 
 def truth_lines(rec: Recording, k: int, *, rng: np.random.Generator, noise_m: float = 0.0,
@@ -76,8 +66,8 @@ def truth_lines(rec: Recording, k: int, *, rng: np.random.Generator, noise_m: fl
     vp = rec.gt_vplanes()
     rows, cols, z, alpha = true_line_samples(
         rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"], vp["polarity"],
-        rig.my_m, rec.gt_hplane()[i], stripe_lit=read_gt_mask(rec, "ir_stripe_lit", i),
-        laser_lit=read_gt_mask(rec, "ir_laser", i), mask=rec.gt_ir_mask(i),
+        rig.my_m, rec.gt_hplane()[i], stripe_lit=rec.gt_extra_mask("ir_stripe_lit", i),
+        laser_lit=rec.gt_extra_mask("ir_laser", i), mask=rec.gt_ir_mask(i),
         hline_on_mask=not hline_background)
     n = len(z)
     is_v = np.isfinite(alpha)
@@ -398,7 +388,7 @@ def main(argv=None) -> int:
                                           hline_background=True)
         rgb = rec.vis_frame(k)
         zt, mt = rec.gt_vis_depth_m(k), rec.gt_vis_mask(k)
-        shadow = read_gt_mask(rec, "vis_shadow", k)
+        shadow = rec.gt_extra_mask("vis_shadow", k)
         (sp, spc), t = timed(lambda: project_lines_to_vis(rows, cols, z, rig, confidence=conf))
         acc["project"].append(dict(ms=t, n_points=len(z)))
         has = sp > 0

@@ -46,12 +46,6 @@ from irdepth.silhouette import background_model, ir_silhouette
 from irdepth.vlines import detect_vlines
 
 
-def _gt_mask(rec_path: Path, part: str, i: int) -> np.ndarray | None:
-    p = rec_path / "gt" / part / f"{i:06d}.png"
-    img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) if p.exists() else None
-    return None if img is None else img > 0
-
-
 def run(rec_path: Path, *, live: bool = False) -> dict:
     rec = Recording(rec_path)
     rig = rec.rig
@@ -131,8 +125,8 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
             continue
         z = rec.gt_ir_depth_m(i)
         fg = rec.gt_ir_mask(i)
-        laser = _gt_mask(rec_path, "ir_laser", i)
-        lit = _gt_mask(rec_path, "ir_stripe_lit", i)
+        laser = rec.gt_extra_mask("ir_laser", i, required=False)
+        lit = rec.gt_extra_mask("ir_stripe_lit", i, required=False)
         acc["h_true"].append(ev.true_hline_rows(z, rays, rig.my_m, float(betas[i]), laser))
         acc["h_found"].append(h.row_px)
         acc["h_found_mask"].append(h_mask.row_px)

@@ -30,7 +30,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from irdepth import hline as hl
@@ -38,14 +37,6 @@ from irdepth.evaluate import hline_part_counts
 from irdepth.recording import Recording
 
 STAGES = ("peaks", "motion", "shape", "curves", "final")
-
-
-def _gt(rec_path: Path, part: str, i: int) -> np.ndarray:
-    img = cv2.imread(str(rec_path / "gt" / part / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise SystemExit(f"{rec_path}: gt/{part}/{i:06d}.png is missing (not a simulated "
-                         f"recording with laser truth?)")
-    return img > 0
 
 
 def band_truth(laser: np.ndarray, fg: np.ndarray) -> dict:
@@ -69,7 +60,7 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
     t_loc = 0.0
     n_loc = 0
     for i in range(1, n - 1, stride):
-        laser = _gt(rec_path, "ir_laser", i)
+        laser = rec.gt_extra_mask("ir_laser", i)
         truth = band_truth(laser, rec.gt_ir_mask(i))
         trace: dict = {}
         t0 = time.perf_counter()

@@ -306,8 +306,6 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
         depth error, β error), ``dense`` (pooled over VIS frames: coverage, spill, median and p90
         |z − z_true|), ``vis_mask`` (mean IoU, shadow left), and ``per_ir`` / ``per_vis`` lists.
     """
-    import cv2
-
     from irdepth.errors import InputError
     from irdepth.hplane import hline_depth_m
     from irdepth.types import METHOD_NAMES, HLine
@@ -330,11 +328,6 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
                              f"camera is {rig.vis_camera.width_px}x{rig.vis_camera.height_px}")
     rays = rig.ir_camera.ray_grid()
     gt_beta = rec.gt_hplane()
-
-    def gt_png(sub, i):
-        p = rec.path / "gt" / sub / f"{i:06d}.png"
-        m = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
-        return None if m is None else m > 0
 
     line_err = _PooledError()
     line_rel = _PooledError(max_m=1.0, step_m=1e-5)
@@ -368,7 +361,7 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
             nm = METHOD_NAMES.get(int(code), str(code))
             by_method[nm] = by_method.get(nm, 0) + int(((meth == code) & fg & ident).sum())
         # H-line: rows against the truth, β against gt/hplane.csv, depth of the H-line pixels.
-        lit = gt_png("ir_laser", i)
+        lit = rec.gt_extra_mask("ir_laser", i, required=False)
         true_rows = true_hline_rows(zt_img, rays, rig.my_m, gt_beta[i], lit)
         hm = hline_metrics(L["hline_row_px"], true_rows)
         h_true += hm["n_true"]
@@ -417,7 +410,7 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
             mm = mask_metrics(vm, mt)
             ious.append(mm["iou"])
             row["mask_iou"] = mm["iou"]
-            sh = gt_png("vis_shadow", k)
+            sh = rec.gt_extra_mask("vis_shadow", k, required=False)
             if sh is not None and sh.sum() > 0:
                 shadow_left.append(float((vm & sh).sum() / sh.sum()))
                 row["shadow_left"] = shadow_left[-1]

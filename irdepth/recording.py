@@ -606,6 +606,37 @@ class Recording:
         """Moving-foreground mask of VIS frame ``k``, (H, W) bool."""
         return self._gt("vis_mask").read(self._check_index(k, self.n_vis_stored, "VIS")) > 127
 
+    def gt_extra_mask(self, part: str, index: int, *, required: bool = True) -> np.ndarray | None:
+        """One of the simulator's truth masks beyond the contract, (H, W) bool.
+
+        ``gt/ir_laser`` (pixels lit by the laser band) and ``gt/ir_stripe_lit`` (pixels that
+        see the stripe light) of IR frame ``index``, ``gt/vis_shadow`` (static pixels in the
+        subject's cast shadow) of VIS frame ``index``; PNG, non-zero = true.
+
+        Raises
+        ------
+        InputError
+            An unknown part, an index out of range, a mask of the wrong size, or (when
+            ``required``) a missing or unreadable file; not required, a missing file gives None.
+        """
+        parts = {"ir_laser": (self.n_ir, "IR", self.rig.ir_camera.shape),
+                 "ir_stripe_lit": (self.n_ir, "IR", self.rig.ir_camera.shape),
+                 "vis_shadow": (self.n_vis_stored, "VIS", self.rig.vis_camera.shape)}
+        if part not in parts:
+            raise InputError(f"gt_extra_mask: unknown part {part!r}; known: {', '.join(parts)}")
+        n, what, shape = parts[part]
+        i = self._check_index(index, n, what)
+        p = self.path / "gt" / part / f"{i:06d}.png"
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) if p.is_file() else None
+        if img is None:
+            if not required:
+                return None
+            raise InputError(f"{p}: missing or unreadable (the simulator's extra truth is needed)")
+        if img.shape != shape:
+            raise InputError(f"{p}: mask is {img.shape[1]}×{img.shape[0]}, the {what} camera is "
+                             f"{shape[1]}×{shape[0]}")
+        return img > 0
+
     def gt_hplane(self) -> np.ndarray:
         """True β of every IR frame's H-plane (y − My = β·z), shape (n_ir,), float64; NaN if no row."""
         if self._hplane is None:

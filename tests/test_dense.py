@@ -53,10 +53,6 @@ def rec(tmp_path_factory):
     return Recording(path)
 
 
-def _gt_png(rec: Recording, part: str, i: int) -> np.ndarray:
-    return cv2.imread(str(rec.path / "gt" / part / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE) > 0
-
-
 def truth_lines(rec: Recording, k: int, *, rng=None, noise_m=0.0, outlier_frac=0.0,
                 dropout_frac=0.0):
     """Depth lines of the IR frame exposed with VIS frame k, from the truth, optionally degraded
@@ -66,8 +62,8 @@ def truth_lines(rec: Recording, k: int, *, rng=None, noise_m=0.0, outlier_frac=0
     vp = rec.gt_vplanes()
     rows, cols, z, _ = true_line_samples(
         rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"], vp["polarity"],
-        rig.my_m, rec.gt_hplane()[i], stripe_lit=_gt_png(rec, "ir_stripe_lit", i),
-        laser_lit=_gt_png(rec, "ir_laser", i), mask=rec.gt_ir_mask(i))
+        rig.my_m, rec.gt_hplane()[i], stripe_lit=rec.gt_extra_mask("ir_stripe_lit", i),
+        laser_lit=rec.gt_extra_mask("ir_laser", i), mask=rec.gt_ir_mask(i))
     if rng is not None:
         n = len(z)
         z = z + rng.normal(0.0, noise_m, n)
@@ -90,7 +86,7 @@ def frames(rec):
                                            rec.rig)
         out.append(dict(rgb=rec.vis_frame(k), sparse=sp, sparse_noisy=sp_noisy,
                         depth=rec.gt_vis_depth_m(k), mask=rec.gt_vis_mask(k),
-                        shadow=_gt_png(rec, "vis_shadow", k)))
+                        shadow=rec.gt_extra_mask("vis_shadow", k)))
     return out
 
 
@@ -522,7 +518,7 @@ def test_unidentified_lines_keep_the_silhouette(rec, background):
         rows, cols, z, alpha = true_line_samples(
             rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"],
             vp["polarity"], rig.my_m, rec.gt_hplane()[i],
-            stripe_lit=_gt_png(rec, "ir_stripe_lit", i), laser_lit=_gt_png(rec, "ir_laser", i),
+            stripe_lit=rec.gt_extra_mask("ir_stripe_lit", i), laser_lit=rec.gt_extra_mask("ir_laser", i),
             mask=rec.gt_ir_mask(i))
         planes = np.unique(alpha[np.isfinite(alpha)])
         drop = np.isin(alpha, planes[(np.arange(len(planes)) // 2) % 2 == 1])

@@ -55,10 +55,6 @@ TOL = dict(
 # Fixtures: simulate once, run the stages once
 # ----------------------------------------------------------------------------------------------
 
-def _gt(path, part, i):
-    return cv2.imread(str(path / "gt" / part / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE) > 0
-
-
 def _run(path) -> dict:
     """Run the three stages on every frame (offline) and collect them with the truth."""
     rec = Recording(path)
@@ -78,11 +74,11 @@ def _run(path) -> dict:
         s = ir_silhouette(frames[i], bg, hline=h)
         v = detect_vlines(frames[i], s, hline=h)
         z, fg = rec.gt_ir_depth_m(i), rec.gt_ir_mask(i)
-        lit = _gt(path, "ir_stripe_lit", i)
+        lit = rec.gt_extra_mask("ir_stripe_lit", i)
         out["hline"].append(h)
         out["hline_none"].append(locate_hline(cands[i][1], cands[i][0]))
         out["true_rows"].append(ev.true_hline_rows(z, rays, rig.my_m, float(betas[i]),
-                                                   _gt(path, "ir_laser", i)))
+                                                   rec.gt_extra_mask("ir_laser", i)))
         out["sil"].append(s)
         out["vl"].append(v)
         out["fg"].append(fg)
@@ -123,7 +119,7 @@ def planes640(tmp_path_factory):
         found.append(locate_hline(cands[i][1], cands[i][0], prev_response=cands[p][1],
                                   next_response=cands[q][1]).row_px)
         true.append(ev.true_hline_rows(rec.gt_ir_depth_m(i), rays, rig.my_m,
-                                       float(rec.gt_hplane()[i]), _gt(path, "ir_laser", i)))
+                                       float(rec.gt_hplane()[i]), rec.gt_extra_mask("ir_laser", i)))
     return np.concatenate(found), np.concatenate(true)
 
 
@@ -368,7 +364,7 @@ def test_hline_kept_at_turnaround_offline_and_live_lost_by_plain_xor(turnaround)
         args = [o[0] for o in others] if masks else []
         h = locate_hline(c[i][1], c[i][0], *args, **kw)
         t = ev.true_hline_rows(rec.gt_ir_depth_m(i), rays, rig.my_m, float(beta[i]),
-                               _gt(path, "ir_laser", i))
+                               rec.gt_extra_mask("ir_laser", i))
         return ev.hline_metrics(h.row_px, t)["recall"]
 
     for i in (3, 4):

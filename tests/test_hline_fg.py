@@ -7,7 +7,6 @@ more are in ``bench/bench_hline.py``'s output.
 """
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
 
@@ -19,10 +18,6 @@ from irdepth.rig import default_rig
 from irdepth.sim.simulate import simulate
 
 W, H = 320, 240
-
-
-def _gt(path, part, i):
-    return cv2.imread(str(path / "gt" / part / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE) > 0
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +35,7 @@ def _measure(objects, **kw):
     for i in range(1, rec.n_ir - 1):
         h = locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
                          next_response=cands[i + 1][1], **kw).row_px
-        for k, v in hline_part_counts(h, _gt(path, "ir_laser", i), rec.gt_ir_mask(i)).items():
+        for k, v in hline_part_counts(h, rec.gt_extra_mask("ir_laser", i), rec.gt_ir_mask(i)).items():
             tot[k] = tot.get(k, 0) + v
     assert tot["fg_cols"] > 250 and tot["bg_cols"] > 2000  # the clip holds the subject's band
     return dict(fg=tot["fg_hit"] / tot["fg_cols"], bg=tot["bg_hit"] / tot["bg_cols"],

@@ -36,10 +36,6 @@ def walk(tmp_path_factory):
     return Recording(out)
 
 
-def _mask(rec, sub, i):
-    return cv2.imread(str(rec.path / "gt" / sub / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE) > 0
-
-
 def test_depth_of_known_board_point_within_1mm(planes):
     # The fronto-parallel board of the `planes` scene is the plane z = 2.4 m, x in [-0.75, -0.15],
     # y in [-0.55, 0.55]. Its point (-0.45, 0.1, 2.4) projects to a hand-computed IR pixel.
@@ -65,7 +61,7 @@ def test_laser_band_pixels_satisfy_hplane_within_band(planes):
     beta = planes.gt_hplane()
     n = 0
     for i in range(planes.n_ir):
-        lit = _mask(planes, "ir_laser", i)
+        lit = planes.gt_extra_mask("ir_laser", i)
         z = planes.gt_ir_depth_m(i)
         if lit.sum() == 0:  # the sweep overshoots the view at its ends
             continue
@@ -83,7 +79,7 @@ def test_laser_band_centre_in_image_within_half_px(planes):
     for i in range(planes.n_ir):
         img = planes.ir_frame(i).astype(float)
         rows = true_hline_rows(planes.gt_ir_depth_m(i), rays, rig.my_m, planes.gt_hplane()[i],
-                               _mask(planes, "ir_laser", i))
+                               planes.gt_extra_mask("ir_laser", i))
         for u in np.flatnonzero(np.isfinite(rows))[::3]:
             r0 = rows[u]
             lo, hi = int(max(0, r0 - 8)), int(min(H, r0 + 9))
@@ -103,7 +99,7 @@ def test_laser_band_height_is_7_to_8_px(planes):
     for i in range(planes.n_ir):
         img = planes.ir_frame(i).astype(float)
         rows = true_hline_rows(planes.gt_ir_depth_m(i), rays, rig.my_m, planes.gt_hplane()[i],
-                               _mask(planes, "ir_laser", i))
+                               planes.gt_extra_mask("ir_laser", i))
         for u in np.flatnonzero(np.isfinite(rows))[::4]:
             r0 = int(round(rows[u]))
             if r0 < 15 or r0 > H - 16:
@@ -128,7 +124,7 @@ def test_stripe_edges_in_image_where_truth_says_within_0p2_px(planes):
     # Away from the boards' outlines (4 px), whose own edges would dominate the gradient window.
     inner = cv2.erode(planes.gt_ir_mask(0).astype(np.uint8), np.ones((1, 9), np.uint8)) > 0
     r, c, a, pol, on = true_vedges(planes.gt_ir_depth_m(0), rays, rig.sx_m, vp["alpha"], vp["polarity"],
-                                   _mask(planes, "ir_stripe_lit", 0), inner)
+                                   planes.gt_extra_mask("ir_stripe_lit", 0), inner)
     errs, signs = [], []
     for rr, cc, pp in zip(r[on], c[on], pol[on]):
         j = int(round(cc))
@@ -176,7 +172,7 @@ def test_vis_cast_shadow_darker_than_background(walk):
     bg = np.median(walk.background_vis().astype(float), axis=0)
     n = 0
     for k in range(walk.n_vis):
-        sh = _mask(walk, "vis_shadow", k)
+        sh = walk.gt_extra_mask("vis_shadow", k)
         if sh.sum() < 30:
             continue
         n += 1
@@ -241,3 +237,22 @@ def test_cli_rejects_bad_arguments(tmp_path, capsys):
     assert "unknown scene 'moon'" in capsys.readouterr().err
     assert cli_main(["simulate", "--strip-columns", "700:720", "-o", str(tmp_path / "y")]) == 2
     assert "--strip-columns" in capsys.readouterr().err
+
+
+def test_extra_truth_masks_read_and_refused(planes, tmp_path):
+    from irdepth.errors import InputError
+
+    laser = planes.gt_extra_mask("ir_laser", 2)
+    raw = cv2.imread(str(planes.path / "gt" / "ir_laser" / "000002.png"), cv2.IMREAD_GRAYSCALE)
+    assert laser.dtype == bool and (laser == (raw > 0)).all() and laser.any()
+    with pytest.raises(InputError, match="unknown part 'ir_depth'"):
+        planes.gt_extra_mask("ir_depth", 0)
+    with pytest.raises(IndexError, match="IR frame 99"):
+        planes.gt_extra_mask("ir_laser", 99)
+    (planes.path / "gt" / "ir_stripe_lit" / "000005.png").rename(tmp_path / "kept.png")
+    try:
+        assert planes.gt_extra_mask("ir_stripe_lit", 5, required=False) is None
+        with pytest.raises(InputError, match="000005.png: missing"):
+            planes.gt_extra_mask("ir_stripe_lit", 5)
+    finally:
+        (tmp_path / "kept.png").rename(planes.path / "gt" / "ir_stripe_lit" / "000005.png")

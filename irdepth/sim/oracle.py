@@ -247,29 +247,9 @@ def oracle_vlines(depth_m: np.ndarray, stripe_lit: np.ndarray, fg_mask: np.ndarr
 
 
 def read_light_masks(rec, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """``gt/ir_laser`` and ``gt/ir_stripe_lit`` of IR frame ``i`` of a simulated recording.
-
-    Returns
-    -------
-    laser_lit, stripe_lit : ndarray (H, W) bool
-
-    Raises
-    ------
-    InputError
-        If the recording lacks these truth masks (not a simulated capture, or an old one).
-    """
-    out = []
-    for part in ("ir_laser", "ir_stripe_lit"):
-        p = rec.path / "gt" / part / f"{i:06d}.png"
-        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) if p.is_file() else None
-        if img is None:
-            raise InputError(f"{p}: missing or unreadable truth mask (oracle features need the "
-                             f"simulator's gt/{part})")
-        if img.shape != rec.rig.ir_camera.shape:
-            raise InputError(f"{p}: truth mask is {img.shape[1]}×{img.shape[0]}, the IR camera is "
-                             f"{rec.rig.ir_camera.width_px}×{rec.rig.ir_camera.height_px}")
-        out.append(img > 0)
-    return out[0], out[1]
+    """``gt/ir_laser`` and ``gt/ir_stripe_lit`` of IR frame ``i`` of a simulated recording
+    (:meth:`irdepth.recording.Recording.gt_extra_mask`), each (H, W) bool."""
+    return rec.gt_extra_mask("ir_laser", i), rec.gt_extra_mask("ir_stripe_lit", i)
 
 
 def oracle_frame(rec, i: int, *, noise: OracleNoise = OracleNoise(), dilate_px: int = 2,
