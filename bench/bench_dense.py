@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from irdepth.densify import DEFAULT_METHOD, DENSIFY_METHODS, densify
-from irdepth.evaluate import dense_metrics, mask_metrics, true_line_samples
+from irdepth.evaluate import dense_metrics, mask_metrics, recording_line_samples
 from irdepth.project import project_lines_to_vis
 from irdepth.recording import Recording
 from irdepth.vis_silhouette import vis_background, vis_silhouette
@@ -61,14 +61,8 @@ def truth_lines(rec: Recording, k: int, *, rng: np.random.Generator, noise_m: fl
 
     Returns rows, cols_px, depth_m, confidence (N,) as the pipeline hands them to the VIS stage.
     """
-    i = rec.ir_frame_of_vis(k)
-    rig = rec.rig
-    vp = rec.gt_vplanes()
-    rows, cols, z, alpha = true_line_samples(
-        rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"], vp["polarity"],
-        rig.my_m, rec.gt_hplane()[i], stripe_lit=rec.gt_extra_mask("ir_stripe_lit", i),
-        laser_lit=rec.gt_extra_mask("ir_laser", i), mask=rec.gt_ir_mask(i),
-        hline_on_mask=not hline_background)
+    rows, cols, z, alpha = recording_line_samples(rec, rec.ir_frame_of_vis(k),
+                                                  hline_on_mask=not hline_background)
     n = len(z)
     is_v = np.isfinite(alpha)
     if line_offset_m > 0 and is_v.any():

@@ -721,3 +721,18 @@ def hline_part_counts(found_rows: np.ndarray, laser: np.ndarray, foreground: np.
     out["found"] = int(len(fc))
     out["false"] = int((~near[fr, fc]).sum())
     return out
+
+
+def recording_line_samples(rec, i: int, *, hline_on_mask: bool = True):
+    """:func:`true_line_samples` of IR frame ``i`` of a simulated recording: its true depth,
+    foreground, V-planes, β and light masks (``rec.gt_extra_mask``) read from ``gt/``.
+
+    Returns rows, cols_px, depth_m, alpha (N,), as :func:`true_line_samples`.
+    """
+    rig = rec.rig
+    vp = rec.gt_vplanes()
+    return true_line_samples(
+        rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"], vp["polarity"],
+        rig.my_m, rec.gt_hplane()[i], stripe_lit=rec.gt_extra_mask("ir_stripe_lit", i),
+        laser_lit=rec.gt_extra_mask("ir_laser", i), mask=rec.gt_ir_mask(i),
+        hline_on_mask=hline_on_mask)

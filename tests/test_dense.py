@@ -17,7 +17,7 @@ import pytest
 
 from irdepth.densify import DENSIFY_METHODS, densify, filter_lines, resolve_candidates
 from irdepth.errors import InputError
-from irdepth.evaluate import dense_metrics, mask_metrics, true_line_samples
+from irdepth.evaluate import dense_metrics, mask_metrics, recording_line_samples
 from irdepth.project import line_spacing_px, project_candidates_to_vis, project_lines_to_vis
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
@@ -57,13 +57,7 @@ def truth_lines(rec: Recording, k: int, *, rng=None, noise_m=0.0, outlier_frac=0
                 dropout_frac=0.0):
     """Depth lines of the IR frame exposed with VIS frame k, from the truth, optionally degraded
     (Gaussian noise, gross outliers of ±0.1–0.4 m, random drop-outs)."""
-    i = rec.ir_frame_of_vis(k)
-    rig = rec.rig
-    vp = rec.gt_vplanes()
-    rows, cols, z, _ = true_line_samples(
-        rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"], vp["polarity"],
-        rig.my_m, rec.gt_hplane()[i], stripe_lit=rec.gt_extra_mask("ir_stripe_lit", i),
-        laser_lit=rec.gt_extra_mask("ir_laser", i), mask=rec.gt_ir_mask(i))
+    rows, cols, z, _ = recording_line_samples(rec, rec.ir_frame_of_vis(k))
     if rng is not None:
         n = len(z)
         z = z + rng.normal(0.0, noise_m, n)
@@ -511,15 +505,10 @@ def test_unidentified_lines_keep_the_silhouette(rec, background):
     median) they restore the recall without losing precision. Measured at 320×240 (5 frames):
     recall ≈ 0.93 → 0.99, precision ≈ 0.99 both."""
     rig = rec.rig
-    vp = rec.gt_vplanes()
     figs = {"without": [], "with": []}
     for k in range(rec.n_vis):
         i = rec.ir_frame_of_vis(k)
-        rows, cols, z, alpha = true_line_samples(
-            rec.gt_ir_depth_m(i), rig.ir_camera.ray_grid(), rig.sx_m, vp["alpha"],
-            vp["polarity"], rig.my_m, rec.gt_hplane()[i],
-            stripe_lit=rec.gt_extra_mask("ir_stripe_lit", i), laser_lit=rec.gt_extra_mask("ir_laser", i),
-            mask=rec.gt_ir_mask(i))
+        rows, cols, z, alpha = recording_line_samples(rec, i)
         planes = np.unique(alpha[np.isfinite(alpha)])
         drop = np.isin(alpha, planes[(np.arange(len(planes)) // 2) % 2 == 1])
         sp, _ = project_lines_to_vis(rows[~drop], cols[~drop], z[~drop], rig)
