@@ -76,7 +76,7 @@ from irdepth.errors import InputError
 from irdepth.types import HLine
 
 __all__ = ["to_float_frame", "check_mask", "hline_response", "hline_candidates", "xor_filter",
-           "static_response", "locate_hline", "band_mask", "estimate_laser_height"]
+           "static_response", "locate_hline", "band_gap_px", "band_mask", "estimate_laser_height"]
 
 HEIGHT_PX = 7.5
 """Default height of the laser band in the image, pixels (the paper's 7–8 px)."""
@@ -1093,6 +1093,13 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     else:
         out[cols] = _centroid(sresp, rows, cols, h)
     return HLine(row_px=out)
+
+
+def band_gap_px(height_px: float = HEIGHT_PX) -> int:
+    """Rows a laser band of this height cuts out of a vertical line: the band plus its blurred
+    edges, ⌈height + 4.5⌉ (12 at the default 7.5 px) — the gap the V-line linking and the
+    identification bridge across the band."""
+    return int(math.ceil(_check_positive("height_px", height_px, minimum=0.5) + 4.5))
 
 
 def band_mask(hline: HLine, shape: tuple[int, int], *, height_px: float = HEIGHT_PX,

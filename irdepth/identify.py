@@ -62,6 +62,7 @@ import cv2
 import numpy as np
 
 from irdepth.errors import InputError
+from irdepth.hline import band_gap_px
 from irdepth.hplane import SweepTracker, hline_depth_m, rays_at, strip_beta
 from irdepth.rig import Rig
 from irdepth.types import (METHOD_COUNTING, METHOD_INTER_AGAIN, METHOD_INTER_BACKWARD,
@@ -145,7 +146,7 @@ class IdentifyConfig:
     """V-line rows on each side fitted by a line to place the crossing."""
     bridge_gap_px: int | None = None
     """V-line pieces above and below the laser band are one line across a gap up to this many
-    rows; None: 12, the default band's 7.5 px plus its blurred edges (``irdepth reconstruct``
+    rows; None: :func:`irdepth.hline.band_gap_px` of the default band, 12 (``irdepth reconstruct``
     sets it from the band height it measures)."""
     bridge_col_px: float = 1.0
     """…if the lower piece starts within this many columns of the upper piece's extrapolation."""
@@ -995,7 +996,7 @@ class Identifier:
         if not isinstance(config, IdentifyConfig):
             raise InputError(f"Identifier: config must be an IdentifyConfig, got {type(config).__name__}")
         if config.bridge_gap_px is None:
-            config = dataclasses.replace(config, bridge_gap_px=12)
+            config = dataclasses.replace(config, bridge_gap_px=band_gap_px())
         self.rig, self.cfg = rig, config
         if config.causal:
             self.lag = 0

@@ -31,7 +31,7 @@ import numpy as np
 from irdepth import __version__
 from irdepth.densify import densify
 from irdepth.errors import InputError
-from irdepth.hline import HEIGHT_PX, THRESHOLD as HLINE_THRESHOLD, estimate_laser_height, hline_candidates, locate_hline
+from irdepth.hline import HEIGHT_PX, THRESHOLD as HLINE_THRESHOLD, band_gap_px, estimate_laser_height, hline_candidates, locate_hline
 from irdepth.identify import FrameLines, IdentifyConfig, Identifier, frame_counts, line_depth_m, sparse_depth_image
 from irdepth.hplane import hline_depth_m
 from irdepth.output import OutputWriter
@@ -343,10 +343,8 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         laser_h, laser_h_measured = _laser_height(rec, config, start, stop)
         tune = _capture_tuning(bg_frames, bg_ir, config)
         del bg_frames
-    # Gaps the band cuts into a V-line: its height plus its blurred edges (12 rows at 7.5 px).
-    band_gap = int(math.ceil(laser_h + 4.5))
-    if icfg.bridge_gap_px is None:
-        icfg = dataclasses.replace(icfg, bridge_gap_px=band_gap)
+    if icfg.bridge_gap_px is None:  # the gap the band cuts into a V-line
+        icfg = dataclasses.replace(icfg, bridge_gap_px=band_gap_px(laser_h))
     ident = Identifier(rig, icfg)
     row_step = rig.vis_camera.fy_px / rig.ir_camera.fy_px   # VIS rows per IR row
     per_frame: list[dict] = []
@@ -428,7 +426,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             silhouettes[j] = sil  # held until the frame leaves the identification window
         with timer("vlines"):
             vl = detect_vlines(frame, sil, hline=hl, band_height_px=laser_h,
-                               band_gap_rows=band_gap, threshold=tune["edge_threshold"],
+                               threshold=tune["edge_threshold"],
                                strength_window_px=tune["strength_window_px"])
         return j, hl, vl, sil
 

@@ -89,7 +89,7 @@ import numba
 import numpy as np
 
 from irdepth.errors import InputError
-from irdepth.hline import HEIGHT_PX, band_mask, check_mask, to_float_frame
+from irdepth.hline import HEIGHT_PX, band_gap_px, band_mask, check_mask, to_float_frame
 from irdepth.types import HLine, VLines
 
 __all__ = ["edge_pixels", "link_edges", "detect_vlines", "SUBPIXEL_METHODS"]
@@ -787,7 +787,7 @@ def _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_r
 
 def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, threshold: float = EDGE_THRESHOLD,
                   subpixel: str = "gaussian", link_px: float = 1.0, start_link_px: float = 1.5,
-                  max_slope: float = 3.0, max_gap_rows: int = 1, band_gap_rows: int = 12,
+                  max_slope: float = 3.0, max_gap_rows: int = 1, band_gap_rows: int | None = None,
                   max_strength_ratio: float = 2.5, min_length_px: int = 8,
                   band_height_px: float = HEIGHT_PX, split: bool = True,
                   split_window_rows: int = 6, split_min_window_rows: int = 3,
@@ -814,7 +814,8 @@ split_noise_z, max_strength_step, outline_px, min_piece_px, min_relative_strengt
 strength_window_px : keyword-only
         See :func:`link_edges`.
     band_height_px : float, keyword-only
-        Height of the band around ``hline``, pixels (default 7.5).
+        Height of the band around ``hline``, pixels (default 7.5); ``band_gap_rows`` None
+        (the default) is :func:`irdepth.hline.band_gap_px` of it (12 at 7.5 px).
 
     Returns
     -------
@@ -848,6 +849,8 @@ strength_window_px : keyword-only
         check_mask(silhouette, "silhouette", (H, W)).view(np.uint8)
     band = np.zeros((H, W), np.uint8) if hline is None else \
         band_mask(hline, (H, W), height_px=band_height_px).view(np.uint8)
+    if band_gap_rows is None:
+        band_gap_rows = band_gap_px(band_height_px)
     _check_link_params(link_px, start_link_px, max_slope, max_gap_rows, band_gap_rows,
                        min_length_px)
     # Edge pixels inside the silhouette, already in row-major order.
