@@ -885,6 +885,9 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         Tolerance of "the same place" of the mask XOR, pixels (default 1).
     height_px : float, keyword-only
         Band height, pixels (default 7.5).
+    _trace : dict, optional, keyword-only
+        For measurement only (``bench/bench_hline.py``): filled with the candidates (rows,
+        columns) left after each stage, keys ``peaks``, ``motion``, ``shape``, ``curves``.
 
     Returns
     -------
