@@ -7,7 +7,8 @@ Without --rec it simulates a recording of --frames IR frames (cached under /tmp)
   * offline and causal throughput in IR frames/s and per-stage milliseconds per IR frame;
   * the I/O floor: the time to only read and decode the same IR and VIS frames, and the ratio
     pipeline time ÷ decode time (goal ≤ 3);
-  * causal per-frame latency (50th/99th percentile; goal < 33 ms at the 99th);
+  * causal per-frame latency (50th/99th percentile; goal < 33 ms at the 99th): the time between
+    consecutive IR frames' outputs being written (the pipeline's `on_frame` calls);
   * with --memory: peak RSS of a reconstruction of 300 and of 3,000 IR frames (the long recording
     is the short one's frames linked over and over), in a fresh process each (goal: within 10%).
 Last line: one JSON object with every figure.

@@ -66,6 +66,10 @@ class ReconstructConfig:
     read_ahead: int = 2
     """IR frames whose features a second thread computes ahead of identification (0: one
     thread)."""
+    write_behind: int = 2
+    """Identified IR frames queued for a third thread that triangulates them, runs the VIS
+    stage (projection, silhouette, dense depth) and writes the outputs, while identification
+    goes on (0: in the identifying thread). The outputs are the same either way."""
     noise_ref_dn: float = 2.1
     """Camera noise (8-bit DN) at which the detectors' default thresholds were set: the simulator's
     default, measured by :func:`irdepth.silhouette.background_noise_dn`."""
@@ -181,6 +185,66 @@ def _ahead(stream, *, depth: int):
         t.join(timeout=5.0)
 
 
+class _Behind:
+    """Run ``fn(item)`` on submitted items, in order, in a worker thread with at most ``depth``
+    items waiting (``depth`` 0: at once, in the caller's thread).
+
+    An exception in the worker is raised in the caller at its next :meth:`submit` or at
+    :meth:`close`; the items after it are not run. :meth:`cancel` drops what is waiting."""
+
+    _END = object()
+
+    def __init__(self, fn: Callable, *, depth: int, name: str):
+        self.fn, self.depth = fn, depth
+        self.error: BaseException | None = None
+        self.cancelled = False
+        if depth > 0:
+            import queue
+            import threading
+
+            self.q = queue.Queue(maxsize=depth)
+            self.t = threading.Thread(target=self._work, name=name, daemon=True)
+            self.t.start()
+
+    def _work(self) -> None:
+        while True:
+            item = self.q.get()
+            if item is self._END:
+                return
+            if self.error is None and not self.cancelled:
+                try:
+                    self.fn(item)
+                except BaseException as e:  # handed to the caller
+                    self.error = e
+
+    def _raise(self) -> None:
+        if self.error is not None:
+            e, self.error = self.error, None
+            self.cancelled = True
+            raise e
+
+    def submit(self, item) -> None:
+        if self.depth <= 0:
+            self.fn(item)
+            return
+        self._raise()
+        self.q.put(item)
+
+    def close(self) -> None:
+        """Wait until every submitted item has run; raise the worker's exception if any."""
+        if self.depth > 0:
+            self.q.put(self._END)
+            self.t.join()
+        self._raise()
+
+    def cancel(self) -> None:
+        """Stop the worker without running the items still waiting."""
+        if self.depth > 0 and self.t.is_alive():
+            self.cancelled = True
+            self.q.put(self._END)
+            self.t.join()
+
+
 def _check_config(config: ReconstructConfig) -> None:
     """One-line InputError for a setting no stage can use."""
     def bad(name, why):
@@ -192,9 +256,10 @@ def _check_config(config: ReconstructConfig) -> None:
     n = config.laser_height_frames
     if isinstance(n, bool) or not isinstance(n, int) or n < 3:
         bad("laser_height_frames", "must be an integer of at least 3")
-    k = config.read_ahead
-    if isinstance(k, bool) or not isinstance(k, int) or k < 0:
-        bad("read_ahead", "must be an integer >= 0")
+    for name in ("read_ahead", "write_behind"):
+        k = getattr(config, name)
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            bad(name, "must be an integer >= 0")
     r = config.noise_ref_dn
     if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
         bad("noise_ref_dn", "must be a positive number of DN")
@@ -260,12 +325,13 @@ def _inside_pattern(vl, period_px: float, max_gap: float = 1.25) -> np.ndarray:
     return out
 
 
-def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identifier, rig,
-                         config: ReconstructConfig, period_px: float):
+def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray,
+                         planes: dict[int, np.ndarray] | None, rig, config: ReconstructConfig,
+                         period_px: float):
     """The unidentified V-line pixels for the VIS stage: as silhouette evidence (those inside the
     stripe pattern, :func:`_inside_pattern`, at the frame's median line depth) and as plane
-    hypotheses (every trusted catalogue plane of the line's polarity). (None, None) where
-    switched off or where there is nothing to give."""
+    hypotheses (``planes``: the α of the catalogue's trusted planes per polarity, None without
+    a catalogue). (None, None) where switched off or where there is nothing to give."""
     un = ~np.isfinite(fl.alpha)
     if vl.n_segments == 0 or not un.any() or not (config.line_evidence or config.resolve_candidates):
         return None, None
@@ -279,8 +345,7 @@ def _unidentified_to_vis(fl: FrameLines, vl, depth_m: np.ndarray, ident: Identif
         if ev.any():
             z0 = np.full(int(ev.sum()), float(np.median(depth_m)))
             extra, _ = project_lines_to_vis(vl.row[ev], vl.col_px[ev], z0, rig)
-    if config.resolve_candidates and ident.catalogue is not None:
-        planes = {p: ident.catalogue.trusted(p) for p in (1, -1)}
+    if config.resolve_candidates and planes is not None:
         if any(len(v) for v in planes.values()):
             ids, segn = np.unique(seg[pix], return_inverse=True)
             cands = project_candidates_to_vis(vl.row[pix], vl.col_px[pix], segn, vl.polarity[ids],
@@ -318,7 +383,8 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     start, stop : int
         IR frame range; VIS frames whose IR frame lies in it are densified.
     on_frame : callable, optional
-        Called with the IR index after each IR frame is read (progress).
+        Called with the IR index once each IR frame's outputs are written (progress; from the
+        output thread when ``config.write_behind`` > 0, in frame order).
 
     Returns
     -------
@@ -354,8 +420,12 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     video = None
     n_vis_done = 0
 
-    def emit(fl: FrameLines) -> None:
+    def emit(job) -> None:
+        """Triangulate one identified frame, run the VIS stage if a VIS frame goes with it, and
+        write the outputs. ``job`` holds what the identifier knew when the frame was final (it
+        may run in another thread while the identifier goes on)."""
         nonlocal video, n_vis_done
+        fl, planes, spacing_px = job
         with timer("triangulate"):
             sparse_mm = sparse_depth_image(fl, rig)
             vl = fl.vlines
@@ -375,8 +445,8 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                 rgb = rec.vis_frame(k)
             with timer("project"):
                 sp, spc = project_lines_to_vis(rows, cols, depth, rig, confidence=conf)
-                period = tune["stripe_period_px"] or ident.spacing_px  # NaN: no evidence
-                extra, cands = _unidentified_to_vis(fl, vl, depth, ident, rig, config,
+                period = tune["stripe_period_px"] or spacing_px  # NaN: no evidence
+                extra, cands = _unidentified_to_vis(fl, vl, depth, planes, rig, config,
                                                     period_px=period)
             with timer("vis_silhouette"):
                 vmask = vis_silhouette(rgb, bg_vis, sparse_depth_m=sp, remove_shadow=config.remove_shadow,
@@ -409,6 +479,14 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             counts["vis_depth_px"] = int((dense > 0).sum())
             n_vis_done += 1
         per_frame.append(counts)
+        if on_frame is not None:
+            on_frame(fl.index)
+
+    def job(fl: FrameLines):
+        planes = None
+        if config.resolve_candidates and ident.catalogue is not None:
+            planes = {p: np.array(ident.catalogue.trusted(p), copy=True) for p in (1, -1)}
+        return fl, planes, ident.spacing_px
 
     # The H-line of frame j is cleaned with two other frames (the XOR step): offline frames j-1
     # and j+1 (at the ends of the range, the two nearest), causally frames j-1 and j-2.
@@ -470,17 +548,22 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     # The IR features of the next frames are computed in a second thread while this one
     # identifies, densifies and writes (the compiled kernels and OpenCV release the GIL); the
     # queue is short, so memory stays bounded, and the frames come in order.
-    for j, hl, vl, sil in _ahead(feature_stream(), depth=config.read_ahead):
+    # Identified frames go on to a third thread (triangulation, the VIS stage, writing).
+    behind = _Behind(emit, depth=config.write_behind, name="irdepth-outputs")
+    try:
+        for j, hl, vl, sil in _ahead(feature_stream(), depth=config.read_ahead):
+            with timer("identify"):
+                finals = ident.push(j, hl, vl, sil)
+            for fl in finals:
+                behind.submit(job(fl))
         with timer("identify"):
-            finals = ident.push(j, hl, vl, sil)
+            finals = ident.flush()
         for fl in finals:
-            emit(fl)
-        if on_frame is not None:
-            on_frame(j)
-    with timer("identify"):
-        finals = ident.flush()
-    for fl in finals:
-        emit(fl)
+            behind.submit(job(fl))
+        behind.close()
+    except BaseException:
+        behind.cancel()
+        raise
 
     if video is not None:
         import os

@@ -188,3 +188,33 @@ def test_a_frame_that_fails_to_decode_mid_run_stops_it_with_one_line(rec_path, t
     assert len(err.splitlines()) == 1 and ("000010" in err or "frame 10" in err), err
     s = json.loads((tmp_path / "o" / "summary.json").read_text()) if (tmp_path / "o" / "summary.json").exists() else {"complete": False}
     assert s["complete"] is False
+
+
+def test_threads_do_not_change_the_outputs(rec_path, offline, tmp_path):
+    # The features thread (read_ahead) and the outputs thread (write_behind) only overlap the
+    # work: with both off, every depth map, line-depth image and mask is byte-identical.
+    out, _ = offline
+    one = tmp_path / "one"
+    reconstruct(Recording(rec_path), OutputWriter(one),
+                config=ReconstructConfig(ply=True, read_ahead=0, write_behind=0))
+    for sub in ("depth", "ir_lines", "vis_mask"):
+        names = sorted(p.name for p in (out / sub).iterdir())
+        assert names == sorted(p.name for p in (one / sub).iterdir()) and names
+        for n in names:
+            assert (out / sub / n).read_bytes() == (one / sub / n).read_bytes(), f"{sub}/{n}"
+
+
+def test_an_error_in_the_outputs_thread_reaches_the_caller(rec_path, tmp_path, monkeypatch):
+    from irdepth.errors import InputError
+
+    def fail(self, k, depth_m):
+        if k == 3:
+            raise InputError(f"{self.out}: disk full writing depth frame {k}")
+        return real(self, k, depth_m)
+
+    real = OutputWriter.write_depth
+    monkeypatch.setattr(OutputWriter, "write_depth", fail)
+    with pytest.raises(InputError, match="depth frame 3"):
+        reconstruct(Recording(rec_path), OutputWriter(tmp_path / "o"), config=ReconstructConfig(preview=False))
+    assert not (tmp_path / "o" / "summary.json").exists()
+    assert not (tmp_path / "o" / "depth" / "000003.png").exists()
