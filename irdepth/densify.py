@@ -287,34 +287,60 @@ def _line_filter_kernel(samples, rows, cols, ry, rx, tol, min_n, smooth_tol):
 
 @numba.njit(cache=True, nogil=True)
 def _grow_fill_kernel(depth, mask, max_iter):
-    """Fill empty mask pixels from filled 8-neighbours (their mean), ring by ring."""
+    """Fill empty mask pixels from filled 8-neighbours (their mean), ring by ring.
+
+    Each ring is the set of empty mask pixels with a filled neighbour; its values are computed
+    from the pixels filled before it, then written. Only the frontier is visited (the pixels
+    beside the previous ring), so the cost is proportional to the pixels filled, not to
+    rings × image."""
     h, w = depth.shape
     cur = depth.copy()
-    ys = np.empty(h * w, np.int64)
-    xs = np.empty(h * w, np.int64)
+    seen = np.zeros((h, w), np.uint8)   # queued for a ring already
+    fy = np.empty(h * w, np.int64)
+    fx = np.empty(h * w, np.int64)
+    ny = np.empty(h * w, np.int64)
+    nx = np.empty(h * w, np.int64)
     vals = np.empty(h * w, np.float64)
+    n = 0
+    for i in range(h):                   # the first ring, in raster order
+        for j in range(w):
+            if mask[i, j] == 0 or cur[i, j] > 0:
+                continue
+            for a in range(max(0, i - 1), min(h, i + 2)):
+                for b in range(max(0, j - 1), min(w, j + 2)):
+                    if cur[a, b] > 0 and mask[a, b] != 0 and seen[i, j] == 0:
+                        seen[i, j] = 1
+                        fy[n] = i
+                        fx[n] = j
+                        n += 1
     for _ in range(max_iter):
-        n = 0
-        for i in range(h):
-            for j in range(w):
-                if mask[i, j] == 0 or cur[i, j] > 0:
-                    continue
-                acc = 0.0
-                cnt = 0
-                for a in range(max(0, i - 1), min(h, i + 2)):
-                    for b in range(max(0, j - 1), min(w, j + 2)):
-                        if cur[a, b] > 0 and mask[a, b] != 0:
-                            acc += cur[a, b]
-                            cnt += 1
-                if cnt > 0:
-                    ys[n] = i
-                    xs[n] = j
-                    vals[n] = acc / cnt
-                    n += 1
         if n == 0:
             break
         for t in range(n):
-            cur[ys[t], xs[t]] = vals[t]
+            i, j = fy[t], fx[t]
+            acc = 0.0
+            cnt = 0
+            for a in range(max(0, i - 1), min(h, i + 2)):
+                for b in range(max(0, j - 1), min(w, j + 2)):
+                    if cur[a, b] > 0 and mask[a, b] != 0:
+                        acc += cur[a, b]
+                        cnt += 1
+            vals[t] = acc / cnt
+        for t in range(n):
+            cur[fy[t], fx[t]] = vals[t]
+        m = 0                            # the next ring: empty neighbours of this one
+        for t in range(n):
+            i, j = fy[t], fx[t]
+            for a in range(max(0, i - 1), min(h, i + 2)):
+                for b in range(max(0, j - 1), min(w, j + 2)):
+                    if mask[a, b] != 0 and not cur[a, b] > 0 and seen[a, b] == 0:
+                        seen[a, b] = 1
+                        ny[m] = a
+                        nx[m] = b
+                        m += 1
+        fy, ny = ny, fy
+        fx, nx = nx, fx
+        n = m
     return cur
 
 

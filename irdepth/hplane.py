@@ -487,6 +487,8 @@ class SweepTracker:
 
     def __init__(self, rig: Rig, *, max_samples: int = 600, refit_every: int = 10,
                  max_rms_px: float = 1.0, min_cycles: float = 1.5):
+        import scipy.optimize  # noqa: F401  (imported here, not inside the first frame's fit: ~1 s)
+
         self.rig = rig
         self.fy = rig.ir_camera.fy_px
         hz = rig.laser.sweep_hz
