@@ -20,6 +20,7 @@ sweep period) is held, so a long recording costs what a short one does.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from collections import defaultdict, deque
@@ -266,19 +267,21 @@ def _check_config(config: ReconstructConfig) -> None:
 
 
 def _laser_height(rec: Recording, config: ReconstructConfig, start: int, stop: int
-                  ) -> tuple[float, bool]:
-    """The band height to use, and whether it was measured (config.laser_height_px None)."""
+                  ) -> tuple[float, bool, list[np.ndarray]]:
+    """The band height to use, whether it was measured (config.laser_height_px None), and the
+    frames it was measured on (the first of the range, decoded once: the stream reuses them)."""
     if config.laser_height_px is not None:
-        return float(config.laser_height_px), False
+        return float(config.laser_height_px), False, []
     n = min(max(int(config.laser_height_frames), 3), stop - start)
     if n < 3:
-        return HEIGHT_PX, False
+        return HEIGHT_PX, False, []
     try:
-        h = estimate_laser_height([rec.ir_frame(i) for i in range(start, start + n)])
-    except InputError:
-        return HEIGHT_PX, False
+        frames = [rec.ir_frame(i) for i in range(start, start + n)]
+        h = estimate_laser_height(frames)
+    except InputError:  # the stream meets the bad frame again and says so
+        return HEIGHT_PX, False, []
     ok = np.isfinite(h) and 1.0 <= h <= 0.25 * rec.rig.ir_camera.height_px
-    return (float(h), True) if ok else (HEIGHT_PX, False)
+    return ((float(h), True) if ok else (HEIGHT_PX, False)) + (frames,)
 
 
 def _capture_tuning(bg_frames, bg_ir: np.ndarray, config: ReconstructConfig) -> dict:
@@ -406,7 +409,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         bg_frames = rec.background_ir()
         bg_ir = background_model(bg_frames)
         bg_vis = vis_background(rec.background_vis())
-        laser_h, laser_h_measured = _laser_height(rec, config, start, stop)
+        laser_h, laser_h_measured, first = _laser_height(rec, config, start, stop)
         tune = _capture_tuning(bg_frames, bg_ir, config)
         del bg_frames
     if icfg.bridge_gap_px is None:  # the gap the band cuts into a V-line
@@ -522,13 +525,17 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         """(j, hline, vlines, silhouette) of every IR frame of the range, in order."""
         recent: dict[int, tuple] = {}  # the last few frames: index -> (frame, mask, response)
         pending = deque()              # frames read but not yet processed (offline only)
-        it = rec.iter_ir(start, stop)
+        # The first frames were decoded for the band height already.
+        it = itertools.chain(zip(range(start, start + len(first)), first),
+                             rec.iter_ir(start + len(first), stop))
         while True:
             with timer("read_ir"):
                 item = next(it, None)
             if item is None:
                 break
             i, frame = item
+            if first and i < start + len(first):
+                first[i - start] = None  # held by `recent` from here on
             with timer("hline"):
                 mask, resp = hline_candidates(frame, height_px=laser_h, threshold=tune["hline_threshold"])
             recent[i] = (frame, mask, resp)
