@@ -33,6 +33,13 @@ The ways this goes wrong were found on the simulator's ground truth, and each ha
   outline, not a stripe edge: it is marked, the mark is tracked, and it is never identified;
 * *duplicates* — two lines of one α side by side in the same rows cannot both be right; the one
   with the weaker evidence loses its α (``unique_planes``).
+* *lines that leave their stripe edge* — a segment that follows a stripe edge and then the
+  subject's outline or an occluding contour has one α; the rows whose depth departs from every
+  prediction its identified row neighbours give are cut off, unidentified (``cut_off_plane``);
+* *drifting onto contours* — optionally (off by default), a line with weak support (no row
+  neighbour, or a small share of its parent) inherits α only if it lines up closely with the
+  parent: a stripe edge moves between frames only as its surface moves in depth, an occluding
+  contour moves sideways with the subject (``link_weak_shift``).
 
 Beyond the paper, each switchable (:class:`IdentifyConfig`):
 
@@ -169,6 +176,24 @@ class IdentifyConfig:
     rows, times 1 − (mean shift / largest shift)², 0..1."""
     link_ambiguity: float = 0.8
     """A parent is refused if a candidate with another α scores at least this fraction of it."""
+    link_weak_shift: float | None = None
+    """A link with weak support — the child has no row neighbour on either side, or the rows it
+    shares cover less than ``link_weak_reverse`` of the parent (score in the other direction) —
+    must line up closely: mean column shift at most this fraction of the spacing (0.08 is
+    1.3 px at the default 16 px period); None (the default): off. A stripe edge moves between
+    frames only as its surface moves in depth, an occluding contour or a stripe cut by the
+    subject's outline moves with the subject sideways; the isolated fragments and pieces of
+    outline that took a true line's α this way were many of the gross errors on the simulated
+    walk. Measured without ``cut_off_plane`` (``bench/bench_identify.py``, 640×480, 4 s, real
+    features, full variant; identified fraction / gross): walk 0.666 / 4.55 % → 0.644 / 3.38 %, objects 0.940 / 1.09 % →
+    0.930 / 0.73 %, occlude 0.831 / 2.15 % → 0.805 / 1.72 %; 0.0625: walk 0.635 / 3.10 %,
+    objects 0.924 / 0.61 %, occlude 0.799 / 1.68 %; 0.1 (with ``link_weak_reverse`` 0.6):
+    walk 0.650 / 3.58 %. With ``cut_off_plane`` (the default) 0.08 takes walk 0.645 / 2.24 % →
+    0.629 / 1.60 %, objects 0.930 / 0.51 % → 0.922 / 0.37 %, occlude 0.811 / 1.29 % → 0.790 /
+    1.02 %: it costs 0.7–1.9 points of correct pixels, hence off by default."""
+    link_weak_reverse: float = 0.4
+    """See ``link_weak_shift`` (0: only isolated children count as weak; walk with 0.08, without
+    the cut: 0.649 / 3.59 %)."""
     link_hop_margin: int = 1
     """Backward tracking overrides a forward-tracked α it disagrees with when its chain of frames
     from a crossing is shorter by at least this many frames; chains closer than that leave the
@@ -216,6 +241,25 @@ class IdentifyConfig:
     spike_rel: float = 0.02
     """…the line's depth differs from each neighbour's, in the same direction, by more than this
     fraction of the depth (2 % is 5 cm at 2.5 m, the gross-error limit)."""
+    cut_off_plane: bool = True
+    """Cut off, as unidentified segments of their own, the pixels of an identified line whose
+    depth departs from every prediction its identified row neighbours give — the depth between
+    the two neighbours, each neighbour's own line (with the next one) continued, each
+    neighbour's depth. A segment that follows a stripe edge and then the subject's outline or an
+    occluding contour (a stripe cut short by it) gets one α, and the rows off the edge get depths
+    that drift away from the surface's. Measured (``bench/bench_identify.py``, 640×480, 4 s,
+    real features, full variant; identified fraction / gross / identified and not gross): walk
+    0.666 / 4.55 % / 0.636 → 0.645 / 2.24 % / 0.631, objects 0.940 / 1.09 % / 0.930 → 0.930 /
+    0.51 % / 0.925, occlude 0.831 / 2.15 % / 0.813 → 0.811 / 1.29 % / 0.801. With only the
+    neighbours' depths as predictions (no slope) objects lose 3.4 points of correct pixels
+    (slanted surfaces)."""
+    cut_tol: float = 0.3
+    """…departs by more than this fraction of one plane step's depth change, z²·step/|Sx| (0.3
+    is 5.7 cm at 2.5 m with the default rig; 0.25: walk 0.640 / 2.01 %, objects 0.927 /
+    0.43 %; 0.5: walk 0.649 / 3.23 %, objects 0.937 / 0.84 %)."""
+    cut_max_gap: float = 0.75
+    """Row neighbours for the cut: the next line pixel of the other polarity in the row, in the
+    same silhouette region, closer than this fraction of the spacing."""
     unique_planes: bool = True
     """Refuse one of two lines of the same α side by side in the same rows (see
     ``Identifier._unique``)."""
@@ -290,7 +334,8 @@ class FrameLines:
     beta_predicted : bool
         Whether β comes from the sweep model rather than the reference strip.
     vlines : VLines
-        The segments as detected (S segments, N pixels).
+        The segments as detected (S segments, N pixels), where ``cut_off_plane`` cut pixels off
+        a line split into pieces: the pieces cut off are segments of their own, unidentified.
     alpha : ndarray (S,) float64
         α of each segment's plane (Eq. 3), NaN = unidentified.
     method : ndarray (S,) int8
@@ -305,7 +350,8 @@ class FrameLines:
         ``duplicates`` (lines that lost their α to a line of the same α beside them), ``beta``
         (strip readings replaced by the sweep prediction), ``hline`` (tracked or counted α that
         the H-line's depth beside the line contradicts, ``hline_check``), ``spikes`` (lines
-        refused as depth spikes between their neighbours, ``spike_check``).
+        refused as depth spikes between their neighbours, ``spike_check``), ``cut_pixels`` (line
+        pixels cut off their line, ``cut_off_plane``).
 
     Notes
     -----
@@ -709,7 +755,7 @@ class _Frame:
         self.beta = float("nan")
         self.beta_predicted = False
         self.rejected = dict(crossings=0, catalogue=0, counting=0, conflicts=0, duplicates=0, beta=0,
-                             hline=0, spikes=0)
+                             hline=0, spikes=0, cut_pixels=0)
         H, W = rig.ir_camera.shape
         sil = silhouette
         S = vlines.n_segments
@@ -935,6 +981,7 @@ def _link(prev: _Frame, cur: _Frame, max_shift_px: float, mean_shift: float = 0.
     prox = np.where(shift <= mean_shift, 1.0 - shift * shift, 0.0)
     rank = cnt * prox
     return dict(a=a, b=b, count=cnt, fwd=cnt / cur.l_n[b] * prox, bwd=cnt / prev.l_n[a] * prox,
+                shift_px=dsum / cnt,
                 fwd_ok=_no_split(a, b, rank, cur.l_rmin, cur.l_rmax),
                 bwd_ok=_no_split(b, a, rank, prev.l_rmin, prev.l_rmax))
 
@@ -1362,6 +1409,8 @@ class Identifier:
         pa = parent_alpha[p_idx]
         ok = (np.isfinite(pa) & valid & (link["count"] >= cfg.link_min_overlap)
               & ~child.blocked[c_idx] & (child.method[c_idx] != METHOD_INTRA))
+        if cfg.link_weak_shift is not None:
+            ok &= ~self._weak_link(link, child, c_idx, forward)
         if not ok.any():
             return
         c, s, a, h = c_idx[ok], score[ok], pa[ok], parent_hops[p_idx[ok]]
@@ -1412,6 +1461,20 @@ class Identifier:
         child.hops[t2[clash]] = _NO_HOPS
         child.blocked[t2[clash]] = True
         child.rejected["conflicts"] = child.rejected.get("conflicts", 0) + int(clash.sum())
+
+    def _weak_link(self, link: dict, child: _Frame, c_idx: np.ndarray, forward: bool) -> np.ndarray:
+        """Which links (of ``link``, child lines ``c_idx``) have weak support — an isolated child
+        or a small share of the parent — and a mean shift above ``link_weak_shift`` spacings."""
+        cfg = self.cfg
+        rev = link["bwd"] if forward else link["fwd"]
+        weak = rev < cfg.link_weak_reverse
+        nb = child.nb
+        if nb is not None:
+            weak |= (nb["left"][c_idx] < 0) & (nb["right"][c_idx] < 0)
+        sp = self.spacing_px
+        if not np.isfinite(sp):
+            return np.zeros(len(c_idx), bool)
+        return weak & (link["shift_px"] > cfg.link_weak_shift * sp)
 
     def _parent_of_first(self, W: list[_Frame]):
         f = W[0]
@@ -1550,6 +1613,56 @@ class Identifier:
         f.rejected["counting"] = n_refused
 
     # -- output ---------------------------------------------------------------------------------
+    def _off_plane(self, f: _Frame) -> np.ndarray:
+        """Identified line pixels (N,), in the VLines' pixel order, whose depth departs from every
+        prediction their identified row neighbours give (``cut_off_plane``)."""
+        cfg = self.cfg
+        N = len(f.p_row)
+        out = np.zeros(N, bool)
+        g, sp = self.step_guess(), self.spacing_px
+        if N < 2 or not (np.isfinite(g) and np.isfinite(sp)):
+            return out
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = self.rig.sx_m / (f.p_vx + f.alpha[f.p_line])
+        z = np.where(z > 0, z, np.nan)
+        o = np.lexsort((f.p_col, f.p_row))
+        ln, rw, cl, lb, zz = f.p_line[o], f.p_row[o], f.p_col[o], f.p_label[o], z[o]
+        pol = f.l_pol[ln]
+        adj = ((rw[1:] == rw[:-1]) & (lb[1:] == lb[:-1]) & (ln[1:] != ln[:-1])
+               & (pol[1:] != pol[:-1]) & (cl[1:] - cl[:-1] <= cfg.cut_max_gap * sp)
+               & np.isfinite(zz[1:]) & np.isfinite(zz[:-1]))
+        tol = cfg.cut_tol * zz * zz * g / abs(self.rig.sx_m)      # of one plane step's depth
+        n = len(o)
+        k = np.arange(n)
+        q = np.r_[adj, False]                 # q[k]: pixel k and k + 1 are row neighbours
+        has_l = np.r_[False, q[:-1]]
+        has_r = q.copy()
+        has_ll = has_l & np.r_[False, False, q[:-2]]
+        has_rr = has_r & np.r_[q[1:], False]
+        km1, km2 = np.maximum(k - 1, 0), np.maximum(k - 2, 0)
+        kp1, kp2 = np.minimum(k + 1, n - 1), np.minimum(k + 2, n - 1)
+
+        def line_at(k0, k1):
+            # depth at my column on the line through neighbours k0 and k1 (columns, depths)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return zz[k0] + (zz[k1] - zz[k0]) * (cl - cl[k0]) / (cl[k1] - cl[k0])
+
+        # Predictions of my depth from the neighbours: between the two, each neighbour's own
+        # line continued (the surface's slope), each neighbour's depth.
+        pred = [np.where(has_l & has_r, line_at(km1, kp1), np.nan),
+                np.where(has_ll, line_at(km2, km1), np.nan),
+                np.where(has_rr, line_at(kp2, kp1), np.nan)]
+        pred += [np.where(has_l, zz[km1], np.nan), np.where(has_r, zz[kp1], np.nan)]
+        P = np.stack(pred)
+        known = np.isfinite(P)
+        with np.errstate(invalid="ignore"):
+            off = ~known | (np.abs(P - zz) > tol)
+        bad = np.isfinite(zz) & known.any(axis=0) & off.all(axis=0)
+        res = np.zeros(N, bool)
+        res[o] = bad
+        out[f.order] = res
+        return out
+
     def _finalize(self, f: _Frame) -> FrameLines:
         cfg = self.cfg
         if self.catalogue is not None and f.n_lines:
@@ -1569,18 +1682,23 @@ class Identifier:
             sel = pr["ok"] & direct[pr["left"]] & direct[pr["right"]] & (f.l_pol[pr["left"]] != f.l_pol[pr["right"]])
             self._learn_steps(f.alpha[pr["left"][sel]], f.alpha[pr["right"][sel]], f.l_pol[pr["left"][sel]])
         alpha_s, method_s = f.segment_arrays()
+        vlines = f.vlines
+        if cfg.cut_off_plane and f.n_lines:
+            vlines, alpha_s, method_s, n_cut = _cut_pixels(vlines, alpha_s, method_s,
+                                                          self._off_plane(f))
+            f.rejected["cut_pixels"] = n_cut
         # Confidence per pixel (in the VLines' own pixel order).
-        N = len(f.vlines.row)
+        N = len(vlines.row)
         conf = np.zeros(N, np.float32)
         if N:
             outline = np.empty(N)
             outline[f.order] = f.p_outline
             fac = np.clip(outline / max(cfg.outline_px, 1e-6), cfg.outline_min_confidence, 1.0)
             mc = np.asarray(cfg.method_confidence, np.float64)[method_s]
-            seg = f.vlines.segment_of_pixel
+            seg = vlines.segment_of_pixel
             conf = (fac * mc[seg] * np.isfinite(alpha_s[seg])).astype(np.float32)
         fl = FrameLines(index=f.index, hline=f.hline, beta=float(f.beta),
-                        beta_predicted=bool(f.beta_predicted), vlines=f.vlines, alpha=alpha_s,
+                        beta_predicted=bool(f.beta_predicted), vlines=vlines, alpha=alpha_s,
                         method=method_s, confidence=conf, rejected=dict(f.rejected))
         # Keep only what the next frame's link needs.
         f.alpha_intra = None
@@ -1590,6 +1708,27 @@ class Identifier:
 # ----------------------------------------------------------------------------------------------
 # Intra-frame crossings
 # ----------------------------------------------------------------------------------------------
+
+def _cut_pixels(vl: VLines, alpha: np.ndarray, method: np.ndarray, cut: np.ndarray
+                ) -> tuple[VLines, np.ndarray, np.ndarray, int]:
+    """Split every segment into runs of rows with and without ``cut`` (N,); the cut runs become
+    segments of their own, unidentified. Returns the new VLines, α, method and the number of
+    cut pixels."""
+    n_cut = int(cut.sum())
+    if n_cut == 0:
+        return vl, alpha, method, 0
+    seg = vl.segment_of_pixel
+    new = np.ones(len(seg), bool)
+    new[1:] = (seg[1:] != seg[:-1]) | (cut[1:] != cut[:-1])
+    first = np.flatnonzero(new)
+    old_of = seg[first]
+    start = np.r_[first, len(seg)].astype(np.int64)
+    a = np.where(cut[first], np.nan, alpha[old_of])
+    m = np.where(cut[first], METHOD_NONE, method[old_of]).astype(np.int8)
+    out = VLines(row=vl.row, col_px=vl.col_px, start=start,
+                 polarity=np.asarray(vl.polarity, np.int8)[old_of])
+    return out, a, m, n_cut
+
 
 def _plausible_beta(hline: HLine, beta: float, rig: Rig, *, z_range_m=(0.2, 50.0),
                     min_fraction: float = 0.9) -> bool:

@@ -441,3 +441,105 @@ def test_input_errors_name_the_problem():
         OracleNoise(hline_drop=1.5)
     with pytest.raises(InputError, match="HLine.row_px: shape"):
         hline_depth_m(HLine(row_px=np.zeros(3)), 0.1, rig)
+
+
+
+# ----------------------------------------------------------------------------------------------
+# Lines that leave their stripe edge (IdentifyConfig.cut_off_plane)
+# ----------------------------------------------------------------------------------------------
+
+def _real_features(rec):
+    """The real detectors' features of every frame (as bench/bench_identify.py runs them)."""
+    from irdepth.hline import hline_candidates, locate_hline
+    from irdepth.silhouette import background_model, ir_silhouette
+    from irdepth.vlines import detect_vlines
+
+    bg = background_model(rec.background_ir())
+    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
+    cands = [hline_candidates(f) for f in frames]
+    out = []
+    for i, f in enumerate(frames):
+        nb = [j for j in (i - 1, i + 1) if 0 <= j < len(frames)]
+        if len(nb) < 2:
+            nb = [j for j in (i - 1, i + 1, i + 2, i - 2) if 0 <= j < len(frames)][:2]
+        mask, resp = cands[i]
+        hl = locate_hline(resp, mask, prev_response=cands[nb[0]][1], next_response=cands[nb[1]][1])
+        sil = ir_silhouette(f, bg, hline=hl)
+        out.append((i, hl, detect_vlines(f, sil, hline=hl), sil))
+    return out
+
+
+def _bend(vl: VLines, seg: int, rows: int, shift_px: float) -> VLines:
+    """A copy of ``vl`` whose segment ``seg`` runs off its edge: its last ``rows`` pixels drift
+    sideways linearly up to ``shift_px`` (as a line that ran on along an outline)."""
+    col = vl.col_px.copy()
+    b = vl.start[seg + 1]
+    col[b - rows:b] += np.linspace(shift_px / rows, shift_px, rows)
+    return VLines(row=vl.row, col_px=col, start=vl.start, polarity=vl.polarity)
+
+
+def test_rows_that_leave_the_edge_are_cut_off_and_the_rest_keeps_its_plane(objects):
+    """Exact oracle features with one long line of the middle frame bent off its edge in its last
+    12 rows (drifting to 3 px, 1/5 of a period): with ``cut_off_plane`` the rows whose depth
+    departs from every prediction of the neighbours (by more than 0.3 plane steps) are cut off
+    unidentified, which takes at least half of the bend's gross pixels (measured: 8 → 4); the
+    rest of the line keeps its α."""
+    feats = _features(objects)
+    k = N_FRAMES // 2
+    i, hl, vl, sil = feats[k]
+    on_fg = objects.gt_ir_mask(i)[vl.row, np.clip(np.round(vl.col_px).astype(int), 0, W - 1)]
+    fg_len = np.bincount(vl.segment_of_pixel, on_fg, minlength=vl.n_segments)
+    seg = int(np.argmax(np.where(vl.length == fg_len, vl.length, 0)))   # longest, all foreground
+    assert vl.length[seg] >= 30
+    bent = list(feats)
+    bent[k] = (i, hl, _bend(vl, seg, 12, 3.0), sil)
+    res = {cut: identify_sequence(objects.rig, bent, IdentifyConfig(cut_off_plane=cut))
+           for cut in (True, False)}
+    m_on, m_off = _line_metrics(objects, res[True]), _line_metrics(objects, res[False])
+    plain = _line_metrics(objects, identify_sequence(objects.rig, feats, IdentifyConfig()))
+    plain_off = _line_metrics(objects, identify_sequence(objects.rig, feats,
+                                                         IdentifyConfig(cut_off_plane=False)))
+    # exact features: the cut costs under 1 % of the identified pixels (true edges next to an
+    # occluding contour, whose only identified neighbour lies across it) and adds no gross error
+    assert plain["n_identified"] >= 0.99 * plain_off["n_identified"]
+    assert plain["gross_fraction"] <= plain_off["gross_fraction"]
+    n_gross = lambda m: m["gross_fraction"] * m["n_identified"]
+    made = n_gross(m_off) - n_gross(plain)
+    assert made >= 6                                            # the bend makes gross errors …
+    # … and the cut takes most of them: what is left are the first rows of the drift (just
+    # below the tolerance) and the last rows, where no neighbour runs beside the line
+    assert n_gross(m_on) - n_gross(plain) <= 0.5 * made
+    fl = next(f for f in res[True] if f.index == i)
+    assert fl.rejected["cut_pixels"] >= 0.5 * made
+    # the bent segment's first rows form one piece that keeps the true plane's α
+    a0 = vl.start[seg]
+    piece = int(np.searchsorted(fl.vlines.start, a0, side="right") - 1)
+    assert fl.vlines.start[piece] == a0
+    assert fl.vlines.length[piece] >= vl.length[seg] - 12
+    true_a = objects.gt_vplanes()["alpha"]
+    assert np.min(np.abs(true_a - fl.alpha[piece])) * objects.rig.ir_camera.fx_px < 0.25
+
+
+@pytest.fixture(scope="module")
+def objects_real(objects):
+    return _real_features(objects)
+
+
+def test_cut_takes_gross_errors_of_real_features_for_few_correct_pixels(objects, objects_real):
+    """Real features of the objects (320×240, 24 frames; measured: gross 6.2 % → 5.4 %, correct
+    pixels −1.6 %): the cut takes a tenth of the gross errors for at most 2.5 % of the correct
+    (identified, not gross) pixels. (At 640×480, 4 s: 1.09 % → 0.51 % for −0.5 %, see
+    IdentifyConfig.cut_off_plane.)"""
+    on = _line_metrics(objects, identify_sequence(objects.rig, objects_real, IdentifyConfig()))
+    off = _line_metrics(objects, identify_sequence(objects.rig, objects_real,
+                                                   IdentifyConfig(cut_off_plane=False)))
+    correct = lambda m: m["n_identified"] * (1.0 - m["gross_fraction"])
+    assert on["gross_fraction"] <= 0.9 * off["gross_fraction"]
+    assert correct(on) >= 0.975 * correct(off)
+
+
+def test_link_weak_shift_is_checked():
+    with pytest.raises(InputError, match="IdentifyConfig.link_weak_shift"):
+        IdentifyConfig(link_weak_shift=-0.1)
+    with pytest.raises(InputError, match="IdentifyConfig.cut_tol"):
+        IdentifyConfig(cut_tol=float("nan"))
