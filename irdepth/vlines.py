@@ -10,7 +10,14 @@ filters with the same compiled kernels — the two paths give the same segments)
    peak is pulled further towards the outline's step: on the ``walk`` scene 51 % of the true
    edge pixels within 3 px of the outline end up more than 0.5 px off with it, 40 % with the
    two-column difference; 3.7 % and 2.7 % of the others.)
-2. **Non-maximum suppression along the row** and a threshold on |gradient|.
+2. **Non-maximum suppression along the row** and a threshold on |gradient|. A peak is a run of
+   equal signed gradient (one value, or a tie: 8-bit frames give many) with a smaller |gradient|
+   on both sides; a run's position is its centre, its polarity its sign. The rule is
+   mirror-symmetric: a frame and its mirror image give mirrored edge pixels, so nothing depends
+   on which side of the camera the stripe light is. (The former rule, strictly greater than the
+   left neighbour and at least the right one, found a shoulder rising to the right but not one
+   rising to the left, and took a one-pixel ridge's polarity from its left half: 2 % of the
+   walk's edge pixels differed from the mirror's.)
 3. **Sub-pixel position** of each edge pixel from |gradient| at the peak and its two
    neighbours: the vertex of the parabola through the logarithms of the three values (exact for a
    Gaussian-shaped gradient peak, which a blurred soft stripe edge gives; the plain parabola
@@ -146,13 +153,26 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     sm = cv2.filter2D(img, cv2.CV_32F, _ROWS_121, borderType=cv2.BORDER_REPLICATE)
     g = sm[:, 1:] - sm[:, :-1]  # (H, W − 1), at columns 0.5 … W − 1.5
     mag = np.abs(g)
-    # Non-maximum suppression along the row (first and last column cannot be peaks).
-    mid = mag[:, 1:-1]
-    peak = (mid > mag[:, :-2]) & (mid >= mag[:, 2:]) & (mid > float(threshold))
+    # Non-maximum suppression along the row, mirror-symmetric: a peak is a run c..e of equal
+    # signed gradient (usually one value; 8-bit frames give ties) with a smaller |gradient| on
+    # both sides; the first and last gradient cannot be peaks. See the module notes, step 2.
+    Wg = g.shape[1]
+    last = np.ones(g.shape, bool)                 # j is the last of its run of equal g
+    last[:, :-1] = g[:, 1:] != g[:, :-1]
+    end = np.where(last, np.arange(Wg)[None, :], Wg)
+    end = np.minimum.accumulate(end[:, ::-1], axis=1)[:, ::-1]   # last index of j's run
+    peak = np.zeros(g.shape, bool)
+    peak[:, 1:] = (mag[:, 1:] > mag[:, :-1]) & (mag[:, 1:] > float(threshold))
+    peak[:, 0] = False
     r, c = np.nonzero(peak)
-    c = c + 1
+    e = end[r, c]
+    ok = e <= Wg - 2
+    r, c, e = r[ok], c[ok], e[ok]
+    ok = mag[r, e + 1] < mag[r, c]
+    r, c, e = r[ok], c[ok], e[ok]
     m0, m1, m2 = mag[r, c - 1], mag[r, c], mag[r, c + 1]
-    # Sub-pixel position of the peak
+    # Sub-pixel position of the peak: a single gradient, the vertex of the parabola through the
+    # three values; a run of equal ones, its centre.
     if subpixel == "gaussian":
         l0, l1, l2 = (np.log(np.maximum(x, 1e-3)) for x in (m0, m1, m2))
     else:
@@ -160,9 +180,10 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     den = l0 - 2.0 * l1 + l2
     with np.errstate(divide="ignore", invalid="ignore"):
         off = np.where(den < 0, 0.5 * (l0 - l2) / den, 0.0)
-    off = np.clip(off, -0.5, 0.5)
+    off = np.clip(off, -0.5, 0.5).astype(np.float64)
+    off = np.where(e > c, 0.5 * (e - c), off)
     pol = np.where(g[r, c] > 0, 1, -1).astype(np.int8)
-    return (r.astype(np.int32), c.astype(np.float64) + 0.5 + off.astype(np.float64), pol,
+    return (r.astype(np.int32), c.astype(np.float64) + 0.5 + off, pol,
             m1.astype(np.float32))
 
 
@@ -203,23 +224,41 @@ def _edge_kernel(img, threshold, gaussian, inside):
         for j in range(j0, j1):
             g[j] = sm[j + 1] - sm[j]
             mag[j] = abs(g[j])
+        jg = j1 - 1  # the last gradient computed
         for c in range(max(j0 + 1, 1), min(j1 - 1, W - 2)):
             m1 = mag[c]
-            if not (m1 > threshold and m1 > mag[c - 1] and m1 >= mag[c + 1]):
+            if not (m1 > threshold and m1 > mag[c - 1]):
                 continue
-            if inside[r, c] == 0 and inside[r, c + 1] == 0:
+            # The run c..e of equal gradient (see edge_pixels), computing past the span if
+            # the run reaches its end.
+            e = c
+            while e + 1 <= W - 2:
+                if e + 1 > jg:
+                    jg += 1
+                    sm[jg + 1] = 0.25 * img[ra, jg + 1] + 0.5 * img[r, jg + 1] + 0.25 * img[rb, jg + 1]
+                    g[jg] = sm[jg + 1] - sm[jg]
+                    mag[jg] = abs(g[jg])
+                if g[e + 1] != g[c]:
+                    break
+                e += 1
+            if e + 1 > W - 2 or not (mag[e + 1] < m1):
+                continue
+            if e == c and inside[r, c] == 0 and inside[r, c + 1] == 0:
                 continue  # the rounded column is c or c + 1
             m0 = mag[c - 1]
             m2 = mag[c + 1]
-            if gaussian:
-                l0 = math.log(max(m0, 1e-3))
-                l1 = math.log(max(m1, 1e-3))
-                l2 = math.log(max(m2, 1e-3))
+            if e > c:
+                off = 0.5 * (e - c)
             else:
-                l0, l1, l2 = m0, m1, m2
-            den = l0 - 2.0 * l1 + l2
-            off = 0.5 * (l0 - l2) / den if den < 0 else 0.0
-            off = min(max(off, -0.5), 0.5)
+                if gaussian:
+                    l0 = math.log(max(m0, 1e-3))
+                    l1 = math.log(max(m1, 1e-3))
+                    l2 = math.log(max(m2, 1e-3))
+                else:
+                    l0, l1, l2 = m0, m1, m2
+                den = l0 - 2.0 * l1 + l2
+                off = 0.5 * (l0 - l2) / den if den < 0 else 0.0
+                off = min(max(off, -0.5), 0.5)
             col = c + 0.5 + off
             ci = min(max(int(np.rint(col)), 0), W - 1)
             if inside[r, ci] == 0:
