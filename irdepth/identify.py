@@ -553,7 +553,12 @@ class PlaneCatalogue:
         near = d[(d > 0.6 * period) & (d < 1.4 * period)]
         if len(near) >= 2:
             period = float(np.median(near))
-        i0 = int(np.argmax(w))
+        # The anchor: the most crossed plane. Not the first of the largest weights (which are
+        # capped, so many tie): that is the plane of lowest α, the rightmost, and the fit would
+        # depend on which side of the camera the stripe light is. Of equal counts, the middle one.
+        cnt = np.array([pl.count for pl in pls])
+        top = np.flatnonzero(cnt == cnt.max())
+        i0 = int(top[len(top) // 2])
         coef = np.array([c[i0], -period, 0.0])   # α falls as k rises: k counts to the right
         ks = np.arange(-200, 201)
         used = np.zeros(len(c), bool)
@@ -878,12 +883,15 @@ class _Frame:
                                       cfg.count_min_shared * np.maximum(self.l_n[pl], self.l_n[pr]))
         pairs = dict(left=pl, right=pr, count=cnt, gap=gmean, gap_sd=gsd, vx_left=vxl,
                      vx_right=vxr, ok=shared_ok)
-        # Best partner on each side: most shared rows.
+        # Best partner on each side: most shared rows, then the nearer (the smaller mean gap).
+        # Not the lower line index: lines are numbered by their first pixel, row then column,
+        # so an index tie-break would prefer the left partner and make the result depend on
+        # which side of the camera the stripe light is (a mirrored capture would differ).
         idx = np.flatnonzero(shared_ok)
         for side, me, other in (("right", pl, pr), ("left", pr, pl)):
             arr = nbr if side == "right" else nbl
             pidx = np.full(L, -1, np.int64)
-            o2 = idx[np.lexsort((-cnt[idx], me[idx]))]
+            o2 = idx[np.lexsort((gmean[idx], -cnt[idx], me[idx]))]
             first = np.ones(len(o2), bool)
             first[1:] = me[o2][1:] != me[o2][:-1]
             arr[me[o2][first]] = other[o2][first]
@@ -1309,7 +1317,8 @@ class Identifier:
         """One plane meets a continuous surface once per row: two lines of one α side by side in
         the same rows (closer than the spacing) cannot both be right — one is an edge that is no
         stripe edge (texture, outline) or a line tracked onto the wrong plane. The one with the
-        weaker evidence (not a crossing; more frames from one; shorter) loses its α."""
+        weaker evidence (not a crossing; more frames from one; shorter) loses its α, and both
+        do when neither is weaker."""
         idf = np.flatnonzero(np.isfinite(f.alpha))
         if len(idf) < 2:
             return
@@ -1321,19 +1330,27 @@ class Identifier:
         o = idf[np.argsort(f.alpha[idf])]
         a = f.alpha[o]
         drop = np.zeros(f.n_lines, bool)
-        # Pairs of lines whose α agree (sorted by α, so candidates are close in the order).
-        for k in range(1, 4):
-            if len(o) <= k:
+        # Every pair of lines whose α agree (sorted by α, so they are close in the order; all of
+        # them, not the nearest few in the order: lines that inherited one α tie, and which of
+        # them are nearest in the order would depend on their numbering, i.e. on the side).
+        for k in range(1, len(o)):
+            close = (a[k:] - a[:-k]) <= 0.3 * g
+            if not close.any():
                 break
             i, j = o[:-k], o[k:]
-            same = (np.abs(a[k:] - a[:-k]) <= 0.3 * g) & (f.l_pol[i] == f.l_pol[j])
+            same = close & (f.l_pol[i] == f.l_pol[j])
             same &= f.l_label[i] == f.l_label[j]
             same &= (np.minimum(f.l_rmax[i], f.l_rmax[j]) - np.maximum(f.l_rmin[i], f.l_rmin[j])) >= 2
             same &= np.abs(f.l_col[i] - f.l_col[j]) < near_px
             for x, y in zip(i[same], j[same]):
                 kx = (f.method[x] == METHOD_INTRA, -f.hops[x], f.l_n[x])
                 ky = (f.method[y] == METHOD_INTRA, -f.hops[y], f.l_n[y])
-                drop[y if kx >= ky else x] = True
+                # Neither has the better evidence: both lose (not the one of larger α, which
+                # is the one on the left, a preference for one side of the image).
+                if kx == ky:
+                    drop[x] = drop[y] = True
+                else:
+                    drop[y if kx > ky else x] = True
         if drop.any():
             f.alpha[drop] = np.nan
             f.method[drop] = METHOD_NONE
