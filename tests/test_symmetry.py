@@ -231,6 +231,31 @@ def test_features_of_a_mirrored_capture_are_mirrored(feats):
 # Identification
 # ----------------------------------------------------------------------------------------------
 
+def _pixel_alpha(fl, *, mirror_width: int | None = None) -> dict:
+    """Per line pixel of a FrameLines: (row, column) -> (α, method), mirrored if asked. Per
+    pixel, not per segment: the identifier may cut a segment into pieces (cut_off_plane)."""
+    v = fl.vlines
+    seg = v.segment_of_pixel
+    col = v.col_px if mirror_width is None else (mirror_width - 1) - v.col_px
+    a = fl.alpha[seg] if mirror_width is None else -fl.alpha[seg]
+    m = fl.method[seg]
+    return {(int(r), int(round(c * 1e3))): (float(x), int(k)) for r, c, x, k in zip(v.row, col, a, m)}
+
+
+def _assert_mirrored(fa, fb, width: int) -> tuple[int, int]:
+    """α and method of every pixel of fa equal those of its mirror in fb (α negated)."""
+    pa, pb = _pixel_alpha(fa), _pixel_alpha(fb, mirror_width=width)
+    assert pa.keys() == pb.keys(), f"frame {fa.index}: the line pixels differ"
+    n_id = 0
+    for key, (x, k) in pa.items():
+        y, kb = pb[key]
+        assert np.isfinite(x) == np.isfinite(y), f"frame {fa.index} pixel {key}"
+        if np.isfinite(x):
+            n_id += 1
+            assert abs(x - y) <= 1e-9 and k == kb, f"frame {fa.index} pixel {key}"
+    return len(pa), n_id
+
+
 def _identify_both(features, rig, cfg):
     mirrored, perms = [], []
     for i, h, v, s in features:
@@ -262,15 +287,11 @@ def test_identification_of_mirrored_features_is_mirrored(walk640_left):
     rec, features = walk640_left
     ra, rb, perms = _identify_both(features, rec.rig, IdentifyConfig())
     n = n_id = 0
-    for fa, fb, perm in zip(ra, rb, perms):
-        aa, ab = fa.alpha[perm], -fb.alpha
-        assert np.array_equal(np.isfinite(aa), np.isfinite(ab)), f"frame {fa.index}"
-        fin = np.isfinite(aa)
-        assert np.max(np.abs(aa[fin] - ab[fin]), initial=0.0) <= 1e-9, f"frame {fa.index}"
-        assert np.array_equal(fa.method[perm], fb.method), f"frame {fa.index}"
-        n += len(aa)
-        n_id += int(fin.sum())
-    assert n > 2000 and n_id > 0.2 * n   # measured 758 of 2 743 segments
+    for fa, fb in zip(ra, rb):
+        k, k_id = _assert_mirrored(fa, fb, rec.rig.ir_camera.width_px)
+        n += k
+        n_id += k_id
+    assert n > 20000 and n_id > 0.3 * n
 
 
 def test_identification_of_mirrored_oracle_features_is_mirrored(recs):
@@ -279,11 +300,8 @@ def test_identification_of_mirrored_oracle_features_is_mirrored(recs):
     vpa, vpb, bt = a.gt_vplanes(), b.gt_vplanes(), a.gt_hplane()
     fa = [(i,) + oracle_frame(a, i, vplanes=vpa, betas=bt) for i in range(a.n_ir)]
     ra, rb, perms = _identify_both(fa, a.rig, cfg)
-    for x, y, perm in zip(ra, rb, perms):
-        aa, ab = x.alpha[perm], -y.alpha
-        assert np.array_equal(np.isfinite(aa), np.isfinite(ab))
-        fin = np.isfinite(aa)
-        assert np.max(np.abs(aa[fin] - ab[fin]), initial=0.0) <= 1e-9
+    for x, y in zip(ra, rb):
+        _assert_mirrored(x, y, a.rig.ir_camera.width_px)
 
 
 # ----------------------------------------------------------------------------------------------
