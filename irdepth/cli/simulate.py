@@ -35,6 +35,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--laser-height", type=float, default=7.5, help="laser band height in IR pixels")
     p.add_argument("--bit-depth", type=int, default=8, choices=[8, 16], help="IR PNG bit depth")
     p.add_argument("--background", type=int, default=5, help="number of background frames")
+    p.add_argument("--background-laser-off", action="store_true",
+                   help="render the background IR frames with the laser off (default: on, at several sweep positions)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing recording")
     return p
 
@@ -101,7 +103,8 @@ def run(args) -> int:
     try:
         stats = simulate(args.output, scene=args.scene, seconds=args.seconds, rig=rig, params=params,
                          seed=args.seed, motion=args.motion, n_background=args.background,
-                         n_frames=args.frames, overwrite=args.overwrite, progress=True, speed=args.speed)
+                         n_frames=args.frames, overwrite=args.overwrite, progress=True, speed=args.speed,
+                         background_laser=not args.background_laser_off)
     except ValueError as e:
         if isinstance(e, InputError):
             raise

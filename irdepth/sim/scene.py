@@ -127,7 +127,12 @@ def sim_pixel_rays(K: np.ndarray, dist: np.ndarray, width: int, height: int) -> 
     pts = np.stack([uu.ravel(), vv.ravel()], 1)[:, None, :]
     if np.any(np.asarray(dist) != 0):
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 60, 1e-13)
-        n = cv2.undistortPointsIter(pts, K, np.asarray(dist, np.float64), None, None, crit).reshape(-1, 2)
+        d = np.asarray(dist, np.float64)
+        if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4.x
+            n = cv2.undistortPointsIter(pts, K, d, None, None, crit)
+        else:  # OpenCV 5 folded the iterative variant into undistortPoints(criteria=...)
+            n = cv2.undistortPoints(pts, K, d, None, None, None, crit)
+        n = n.reshape(-1, 2)
     else:
         n = np.stack([(pts[:, 0, 0] - K[0, 2]) / K[0, 0], (pts[:, 0, 1] - K[1, 2]) / K[1, 1]], 1)
     return np.concatenate([n, np.ones((n.shape[0], 1))], 1).reshape(height, width, 3)

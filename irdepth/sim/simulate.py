@@ -2,7 +2,8 @@
 
 IR frame i is exposed around t_i = i / ir_fps (mid-exposure); VIS frame k is exposed with IR frame
 ``timing.vis_every * k + timing.vis_offset``. Background frames render the scene without its
-moving foreground, at several sweep positions (the laser is on, as it often is in a real capture).
+moving foreground, at several sweep positions (the laser is on, as it often is in a real capture;
+``background_laser=False`` turns it off).
 Every frame's noise comes from its own seeded generator, so a recording is reproducible for a
 given seed whatever the order of rendering.
 """
@@ -41,7 +42,8 @@ def _rng(seed: int, kind: int, i: int) -> np.random.Generator:
 def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig: Rig | None = None,
              params: SimParams = SimParams(), seed: int = 0, motion: str = "walk",
              n_background: int = 5, n_frames: int | None = None, overwrite: bool = False,
-             progress: bool = False, speed: float | None = None) -> dict:
+             progress: bool = False, speed: float | None = None,
+             background_laser: bool = True) -> dict:
     """Simulate a capture and write it to ``out``.
 
     Parameters
@@ -58,6 +60,9 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
         Physical and sensor parameters.
     seed : int
         Seed of textures and noise.
+    background_laser : bool, default True
+        Render the background IR frames with the laser on (at several sweep positions, as a
+        free-running rig gives them) or, False, with the laser off (stripes only).
 
     Returns
     -------
@@ -99,7 +104,7 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
         bg_lit = background.render_vis(0.0, _rng(seed, 3, 10**6)).lit
         for j in range(n_background):
             tb = (j + 0.5) / max(n_background, 1) / params.sweep_hz
-            f = background.render_ir(tb, _rng(seed, 2, j))
+            f = background.render_ir(tb, _rng(seed, 2, j), laser=background_laser)
             submit(w.write_background_ir, j, f.image)
             v = background.render_vis(tb, _rng(seed, 3, j))
             submit(w.write_background_vis, j, v.rgb)
@@ -142,6 +147,7 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
         meta = dict(
             simulator="irdepth", scene=scene, description=sc.description, motion=motion, seed=seed,
             seconds=n_ir / fps, n_ir=n_ir, params=dataclasses.asdict(params),
+            n_background=n_background, background_laser=background_laser,
             sweep=dict(waveform=renderer.sweep.waveform, sweep_hz=renderer.sweep.sweep_hz,
                        beta_min=renderer.sweep.beta_min, beta_max=renderer.sweep.beta_max,
                        phase=renderer.sweep.phase),
