@@ -32,7 +32,8 @@ import numpy as np
 from irdepth.errors import InputError
 from irdepth.rig import Rig, load_rig, save_rig
 
-__all__ = ["Recording", "RecordingWriter", "VIDEO_SUFFIXES", "VPLANE_DTYPE", "RecordingWarning"]
+__all__ = ["Recording", "RecordingWriter", "VIDEO_SUFFIXES", "VPLANE_DTYPE", "RecordingWarning",
+           "WHITE_LEVELS"]
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv")
 """File suffixes accepted for ``ir.*`` / ``vis.*`` video files, in order of preference."""
@@ -46,6 +47,10 @@ GT_PARTS = ("ir_depth", "ir_mask", "vis_depth", "vis_mask", "hplane", "vplanes")
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _PNG_COLOUR = {0: "gray", 2: "RGB", 3: "palette", 4: "gray+alpha", 6: "RGBA"}
 _NUMBERED = re.compile(r"^(\d+)\.png$", re.IGNORECASE)
+
+WHITE_LEVELS = (255, 1023, 4095, 16383, 65535)
+"""White levels a 16-bit IR PNG's samples may stop at: cameras of 8, 10, 12, 14 or 16 bits that
+store their samples in the low bits of a 16-bit PNG (see :attr:`Recording.ir_white_level`)."""
 
 
 class RecordingWarning(UserWarning):
@@ -126,8 +131,9 @@ def _fmt_shape(shape: tuple[int, int]) -> str:
 def _numbered_pngs(folder: Path, what: str) -> tuple[list[Path], list[str]]:
     """The files ``folder/N.png`` as a gap-free list indexed by N; other PNGs are reported.
 
-    Returns the list and the warnings to give. Raises InputError on a gap (naming the first
-    missing file) or a duplicate number.
+    Frames numbered from another start than 0 without a gap (``000001.png`` …, as ffmpeg
+    writes them) are taken in order, with a note. Returns the list and the warnings to give.
+    Raises InputError on a gap (naming the first missing file) or a duplicate number.
     """
     found: dict[int, Path] = {}
     others: list[str] = []
@@ -149,6 +155,13 @@ def _numbered_pngs(folder: Path, what: str) -> tuple[list[Path], list[str]]:
                      f"(e.g. {sorted(others)[0]}) ignored")
     if not found:
         return [], notes
+    lo = min(found)
+    if lo > 0 and len(found) == max(found) - lo + 1:
+        # Numbered from 1 (as ffmpeg's image2 muxer writes them) or another start, without gaps:
+        # frame k is the k-th file.
+        notes.append(f"{folder}: {what} frames numbered from {lo} ({found[lo].name}), not 0; "
+                     f"{found[lo].name} is read as frame 0")
+        found = {i - lo: p for i, p in found.items()}
     n = max(found) + 1
     if len(found) != n:
         first = next(i for i in range(n) if i not in found)
@@ -176,6 +189,8 @@ class _PngSource:
                  camera: str, what: str, allowed_depths: tuple[int, ...], notes: list[str]):
         self.folder, self.files, self.gray, self.shape = folder, files, gray, shape
         self.what = what
+        self.white_level: int | None = None  # 16-bit gray only: stored level that maps to 65535
+        self._clipped_warned = False
         first: tuple[int, Path] | None = None
         colours: set[int] = set()
         for p in files:
@@ -199,6 +214,8 @@ class _PngSource:
             conv = "converted to gray" if gray else "converted to RGB"
             notes.append(f"{folder}: {what} frames stored as "
                          f"{'/'.join(sorted(_PNG_COLOUR.get(c, str(c)) for c in odd))}, {conv}")
+        if not gray and self.bit_depth == 16:
+            notes.append(f"{folder}: {what} frames are 16-bit, converted to 8-bit")
 
     def __len__(self) -> int:
         return len(self.files)
@@ -207,13 +224,30 @@ class _PngSource:
     def name(self) -> str:
         return self.folder.name + "/"
 
-    def read(self, i: int) -> np.ndarray:
+    def read_stored(self, i: int) -> np.ndarray:
+        """Frame ``i`` as stored (gray or RGB, its own bit depth), before any rescaling."""
         p = self.files[i]
         img = _decode_png(p)
         img = _to_gray(img) if self.gray else _to_rgb(img)
         if img.shape[:2] != self.shape:
             raise InputError(f"{p}: decoded {self.what} frame is {_fmt_shape(img.shape[:2])}, "
                              f"expected {_fmt_shape(self.shape)}")
+        return img
+
+    def read(self, i: int) -> np.ndarray:
+        img = self.read_stored(i)
+        if img.dtype == np.uint16 and not self.gray:
+            return ((img.astype(np.uint32) + 128) // 257).astype(np.uint8)
+        if self.white_level is not None and img.dtype == np.uint16 and self.white_level < 65535:
+            wl = self.white_level
+            if not self._clipped_warned and int(img.max()) > wl:
+                self._clipped_warned = True
+                warnings.warn(f"{self.files[i]}: {self.what} samples up to {int(img.max())} exceed "
+                              f"the white level {wl} found at open; clipped to it (open with "
+                              f"ir_white_level=65535 to keep the stored values)",
+                              RecordingWarning, stacklevel=3)
+            v = np.minimum(img, wl).astype(np.uint32)
+            return ((v * 65535 + wl // 2) // wl).astype(np.uint16)
         return img
 
     def iterate(self, start: int, stop: int) -> Iterator[tuple[int, np.ndarray]]:
@@ -337,6 +371,13 @@ class Recording:
     rig : Rig, optional
         A rig to use instead of ``path/rig.toml`` (e.g. one calibrated later). Frame sizes are
         checked against it.
+    ir_white_level : int, optional
+        The stored value of a white 16-bit IR sample. None (default) finds it: a camera of 10,
+        12 or 14 bits often stores its samples in the low bits of a 16-bit PNG, so the level is
+        the smallest of :data:`WHITE_LEVELS` (1023, 4095, 16383, 65535 …) at or above the
+        largest sample of the background frames and of IR frames 0, n/2 and n − 1 (those few
+        frames are decoded at open; a note says when the level is below 65535). Pass 65535 to
+        take the samples as they are. Ignored for 8-bit IR.
 
     Attributes
     ----------
@@ -353,6 +394,11 @@ class Recording:
         Present parts among ``ir_depth, ir_mask, vis_depth, vis_mask, hplane, vplanes``.
     notes : list of str
         The warnings given at open (each also issued as a :class:`RecordingWarning`).
+    ir_white_level : int or None
+        16-bit IR only: the stored level read as white; :meth:`ir_frame` and
+        :meth:`background_ir` scale samples by 65535 / level (and clip above it, with a
+        warning), so a 12-bit camera's frames reach the same 8-bit-scale levels as an 8-bit
+        camera's. None for 8-bit IR.
 
     Raises
     ------
@@ -363,7 +409,8 @@ class Recording:
         or ground truth whose frame counts do not match.
     """
 
-    def __init__(self, path: str | Path, *, rig: Rig | None = None):
+    def __init__(self, path: str | Path, *, rig: Rig | None = None,
+                 ir_white_level: int | None = None):
         self.path = Path(path)
         if not self.path.exists():
             raise InputError(f"{self.path}: no such recording folder")
@@ -372,8 +419,12 @@ class Recording:
         self.notes: list[str] = []
         self.rig = rig if rig is not None else load_rig(self.path / "rig.toml")
         self._ir = self._vis = None
+        if ir_white_level is not None and (isinstance(ir_white_level, bool) or not isinstance(
+                ir_white_level, (int, np.integer)) or not 1 <= ir_white_level <= 65535):
+            raise InputError(f"{self.path}: ir_white_level must be an integer in 1..65535, "
+                             f"got {ir_white_level!r}")
         try:
-            self._open()
+            self._open(ir_white_level)
         except BaseException:
             self.close()  # do not keep a video file open behind an error
             raise
@@ -381,7 +432,7 @@ class Recording:
             warnings.warn(msg, RecordingWarning, stacklevel=2)
 
     # -- opening ------------------------------------------------------------------------------
-    def _open(self) -> None:
+    def _open(self, ir_white_level: int | None) -> None:
         ir_cam, vis_cam = self.rig.ir_camera, self.rig.vis_camera
         timing = self.rig.timing
 
@@ -393,7 +444,7 @@ class Recording:
                              f"{' / '.join('ir' + s for s in VIDEO_SUFFIXES)})")
         self.n_ir = len(self._ir)
         self._vis = self._open_source("vis", gray=False, shape=vis_cam.shape,
-                                      camera="vis_camera", allowed_depths=(8,))
+                                      camera="vis_camera", allowed_depths=(8, 16))
         if self._vis is None:
             raise InputError(f"{self.path}: no VIS frames (expected vis/000000.png … or "
                              f"{' / '.join('vis' + s for s in VIDEO_SUFFIXES)})")
@@ -429,8 +480,9 @@ class Recording:
                                  f"empty scene)")
             src = _PngSource(folder, files, gray=(sub == "ir"), shape=shape, camera=camera,
                              what=f"background {sub.upper()}",
-                             allowed_depths=(8, 16) if sub == "ir" else (8,), notes=self.notes)
+                             allowed_depths=(8, 16), notes=self.notes)
             self._bg[sub] = src
+        self._set_white_level(ir_white_level)
 
         # Ground truth
         self.has_gt = (self.path / "gt").is_dir()
@@ -447,6 +499,33 @@ class Recording:
 
     def _note(self, msg: str) -> None:
         self.notes.append(msg)
+
+    def _set_white_level(self, given: int | None) -> None:
+        """Find the white level of 16-bit IR PNGs (see :attr:`ir_white_level`)."""
+        srcs = [s for s in (self._ir, self._bg["ir"]) if isinstance(s, _PngSource)
+                and s.bit_depth == 16]
+        self.ir_white_level = None
+        if not srcs:
+            return
+        if given is None:
+            n = len(self._ir)
+            sampled = sorted({0, n // 2, n - 1})
+            peak = 0
+            for s in srcs:
+                idx = range(len(s)) if s is self._bg["ir"] else sampled
+                for i in idx:
+                    peak = max(peak, int(s.read_stored(i).max()))
+            level = next(w for w in WHITE_LEVELS if peak <= w)
+            if level < 65535:
+                bits = level.bit_length()
+                self._note(f"{srcs[0].folder}: 16-bit IR samples stop at {peak} (background and "
+                           f"frame(s) {', '.join(map(str, sampled))}): read as a {bits}-bit camera's, "
+                           f"scaled by 65535/{level}")
+        else:
+            level = int(given)
+        self.ir_white_level = level
+        for s in srcs:
+            s.white_level = level
 
     def _open_source(self, name: str, *, gray: bool, shape: tuple[int, int], camera: str,
                      allowed_depths: tuple[int, ...]):
@@ -528,11 +607,12 @@ class Recording:
         return i
 
     def ir_frame(self, i: int) -> np.ndarray:
-        """IR frame ``i``, shape (H, W), uint8 or uint16 as stored (see ``ir_bit_depth``)."""
+        """IR frame ``i``, shape (H, W), uint8 or uint16 (see ``ir_bit_depth``; 16-bit samples
+        scaled to the full range by :attr:`ir_white_level`)."""
         return self._ir.read(self._check_index(i, self.n_ir, "IR"))
 
     def vis_frame(self, k: int) -> np.ndarray:
-        """VIS frame ``k``, shape (H, W, 3), uint8, RGB order."""
+        """VIS frame ``k``, shape (H, W, 3), uint8, RGB order (16-bit PNGs are rounded to 8 bits)."""
         return self._vis.read(self._check_index(k, self.n_vis, "VIS"))
 
     def iter_ir(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
@@ -556,7 +636,7 @@ class Recording:
         return {"ir": self._ir.kind, "vis": self._vis.kind}
 
     def background_ir(self) -> np.ndarray:
-        """The background IR frames, shape (B, H, W), dtype as stored."""
+        """The background IR frames, shape (B, H, W), dtype as stored (16-bit scaled as :meth:`ir_frame`)."""
         src = self._bg["ir"]
         return np.stack([src.read(b) for b in range(len(src))])
 
@@ -669,7 +749,8 @@ class Recording:
             "ir": {"frames": self.n_ir, "fps_hz": t.ir_fps_hz,
                    "duration_s": self.n_ir / t.ir_fps_hz,
                    "width_px": ir_cam.width_px, "height_px": ir_cam.height_px,
-                   "bit_depth": self.ir_bit_depth, "storage": self._ir.kind,
+                   "bit_depth": self.ir_bit_depth, "white_level": self.ir_white_level,
+                   "storage": self._ir.kind,
                    "source": self._ir.name},
             "vis": {"frames": self.n_vis, "frames_stored": self.n_vis_stored,
                     "frames_expected": t.vis_count(self.n_ir),

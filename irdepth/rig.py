@@ -410,6 +410,10 @@ def _section(data: dict, name: str, source: str) -> _Section:
     return _Section(data[name], name, source)
 
 
+_SECTIONS = ("ir_camera", "vis_camera", "stripe_light", "laser", "reference_strip", "timing")
+"""The tables of ``rig.toml`` (RECORDING.md); any other top-level key or table is ignored with a warning."""
+
+
 def rig_from_dict(data: dict, source: str = "rig.toml") -> Rig:
     """Build and validate a :class:`Rig` from parsed TOML.
 
@@ -485,11 +489,18 @@ def rig_from_dict(data: dict, source: str = "rig.toml") -> Rig:
         timing = Timing(ir_fps_hz=s.number("ir_fps_hz", positive=True),
                         vis_every=s.integer("vis_every", positive=True),
                         vis_offset=s.integer("vis_offset", non_negative=True))
-        if timing.vis_offset >= timing.vis_every:
-            raise s.fail("vis_offset", f"must be below vis_every ({timing.vis_every}), got {timing.vis_offset}")
+        # vis_offset ≥ vis_every is a rig too: the VIS camera started vis_offset IR frames late.
         s.warn_unknown()
     else:
         raise RigError(f"{source}: [timing]: missing required table")
+
+    known = {"format", *_SECTIONS}
+    for k in data:
+        if k not in known:
+            close = difflib.get_close_matches(k, sorted(known), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            what = f"[{k}]: unknown table" if isinstance(data[k], dict) else f"{k}: unknown key"
+            warnings.warn(f"{source}: {what}, ignored{hint}", stacklevel=2)
 
     return Rig(ir_camera=ir, vis_camera=vis, stripe_light=light, laser=laser,
                reference_strip=strip, timing=timing, format=FORMAT)

@@ -148,7 +148,7 @@ BAD = [
     ("stripe_light.position_m", [0.0, 0.1, 0.0], r"\[stripe_light\] position_m: Sx is 0"),
     ("laser.mirror_position_m", [0.0, 0.0, 0.0], r"\[laser\] mirror_position_m: My is 0"),
     ("laser.sweep_hz", 0.0, r"\[laser\] sweep_hz: must be positive"),
-    ("timing.vis_offset", 3, r"\[timing\] vis_offset: must be below vis_every \(3\), got 3"),
+    ("timing.vis_offset", -1, r"\[timing\] vis_offset: must not be negative, got -1"),
     ("timing.vis_every", 0, r"\[timing\] vis_every: must be positive"),
     ("ir_camera.cx_px", 1000.0, r"\[ir_camera\] cx_px: 1000 is far outside the image width 160"),
     ("ir_camera.fx_px", float("nan"), r"\[ir_camera\] fx_px: must be finite"),
