@@ -32,7 +32,7 @@ import numpy as np
 from irdepth import __version__
 from irdepth.densify import densify
 from irdepth.errors import InputError
-from irdepth.hline import HEIGHT_PX, THRESHOLD as HLINE_THRESHOLD, band_gap_px, estimate_laser_height, hline_candidates, locate_hline
+from irdepth.hline import HEIGHT_PX, THRESHOLD as HLINE_THRESHOLD, band_gap_px, band_mask, estimate_laser_height, hline_candidates, locate_hline
 from irdepth.identify import FrameLines, IdentifyConfig, Identifier, frame_counts, line_depth_m, sparse_depth_image
 from irdepth.hplane import hline_depth_m
 from irdepth.output import OutputWriter
@@ -284,6 +284,42 @@ def _laser_height(rec: Recording, config: ReconstructConfig, start: int, stop: i
     return ((float(h), True) if ok else (HEIGHT_PX, False)) + (frames,)
 
 
+def _background_band(bg_frames, band_height_px: float, *, min_frames: int = 3,
+                     contrast_dn: float = 6.0, margin_px: int = 2) -> np.ndarray | None:
+    """Pixels of a laser band that the background model keeps, to be ignored by the silhouette.
+
+    The median of three or more background frames taken at different sweep positions removes
+    the laser (METHOD.md, pitfalls); with fewer (a single frame, laser on) its band stays in the
+    model, and every frame would differ from it along the band's rows. The band is what a
+    vertical grey opening with a line ``2·⌈band_height_px⌉ + 3`` rows tall removes from a
+    background frame by more than ``contrast_dn`` (8-bit scale), widened by ``margin_px`` rows.
+    The vertical stripes survive such an opening; thin bright horizontal things of the scene
+    (a shelf's edge) are ignored too, which only costs the silhouette those rows.
+
+    Returns
+    -------
+    ndarray (H, W) bool, or None with ``min_frames`` frames or more (nothing to ignore).
+    """
+    import cv2
+
+    from irdepth.hline import to_float_frame
+
+    frames = list(bg_frames)
+    if len(frames) >= min_frames:
+        return None
+    k = 2 * int(math.ceil(float(band_height_px))) + 3
+    vert = cv2.getStructuringElement(cv2.MORPH_RECT, (1, k))
+    out = None
+    for i, f in enumerate(frames):
+        g = to_float_frame(f, f"background frame {i}")
+        m = (g - cv2.morphologyEx(g, cv2.MORPH_OPEN, vert)) > float(contrast_dn)
+        out = m if out is None else out | m
+    if margin_px > 0:
+        grow = cv2.getStructuringElement(cv2.MORPH_RECT, (1, 2 * int(margin_px) + 1))
+        out = cv2.dilate(out.view(np.uint8), grow).astype(bool)
+    return out
+
+
 def _capture_tuning(bg_frames, bg_ir: np.ndarray, config: ReconstructConfig) -> dict:
     """Detector settings scaled to the capture (see ``ReconstructConfig.adapt``); the defaults
     where switched off or where the background frames do not tell (``noise_dn`` and
@@ -411,6 +447,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         bg_vis = vis_background(rec.background_vis())
         laser_h, laser_h_measured, first = _laser_height(rec, config, start, stop)
         tune = _capture_tuning(bg_frames, bg_ir, config)
+        bg_band = _background_band(bg_frames, laser_h)
         del bg_frames
     if icfg.bridge_gap_px is None:  # the gap the band cuts into a V-line
         icfg = dataclasses.replace(icfg, bridge_gap_px=band_gap_px(laser_h))
@@ -502,7 +539,10 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                 kw["next_response"] = others[1]
             hl = locate_hline(resp, mask, height_px=laser_h, threshold=tune["hline_threshold"], **kw)
         with timer("silhouette"):
-            sil = ir_silhouette(frame, bg_ir, hline=hl, band_height_px=laser_h,
+            ignore = hl
+            if bg_band is not None:  # the band a single background frame holds, and the frame's
+                ignore = bg_band | band_mask(hl, bg_band.shape, height_px=laser_h, margin_px=2.0)
+            sil = ir_silhouette(frame, bg_ir, hline=ignore, band_height_px=laser_h,
                                 threshold=tune["sil_threshold"], close_px=tune["close_px"])
             silhouettes[j] = sil  # held until the frame leaves the identification window
         with timer("vlines"):
