@@ -63,6 +63,156 @@ class Variant:
     drop_rig_keys: tuple[str, ...] = ()
     """Keys ``section.key`` removed from REC/rig.toml before reconstructing (a rig that does not
     give them); the edited copy is passed with ``--rig``."""
+    rig: str | None = None
+    """A key of :data:`RIG_EDITS`: the simulator renders with that edit of the default rig
+    (written to ``work/NAME/rig_sim.toml`` and passed with ``--rig``)."""
+    transform: str | None = None
+    """A key of :data:`TRANSFORMS`: the recording is rewritten the way a third party stores it
+    (``work/NAME/rec_tr``, truth kept) and that copy is reconstructed and evaluated."""
+
+
+# -- rigs unlike the simulator's default (RECORDING.md allows them) ---------------------------
+
+def _rotation(ax_deg: float, ay_deg: float, az_deg: float) -> tuple:
+    import numpy as np
+
+    ax, ay, az = np.radians([ax_deg, ay_deg, az_deg])
+    rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
+    ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
+    rz = np.array([[np.cos(az), -np.sin(az), 0], [np.sin(az), np.cos(az), 0], [0, 0, 1]])
+    return tuple(tuple(float(x) for x in r) for r in rz @ ry @ rx)
+
+
+def _vis_size(rig, w: int, h: int):
+    import dataclasses
+
+    s = 600.0 * w / 640.0  # the default VIS camera's field of view (fx 600 px at 640 wide)
+    return rig.replace(vis_camera=dataclasses.replace(rig.vis_camera, width_px=w, height_px=h, fx_px=s, fy_px=s,
+                                                      cx_px=(w - 1) / 2.0, cy_px=(h - 1) / 2.0))
+
+
+def _edit(section: str, **changes):
+    def f(rig):
+        import dataclasses
+
+        return rig.replace(**{section: dataclasses.replace(getattr(rig, section), **changes)})
+    return f
+
+
+def _strip_tilt(rig):
+    import math
+
+    from irdepth.rig import ReferenceStrip
+
+    a = math.radians(-25.0)  # the strip's plane turned 25° about y, 2.2 m on the optical axis
+    return rig.replace(reference_strip=ReferenceStrip(columns_px=rig.reference_strip.columns_px,
+                                                      plane=(math.sin(a), 0.0, math.cos(a), -2.2 * math.cos(a))))
+
+
+RIG_EDITS = {
+    "vis_1280": lambda r: _vis_size(r, 1280, 960),
+    "vis_800": lambda r: _vis_size(r, 800, 600),           # 1.25 × the IR size: a non-integer ratio
+    "vis_rot": _edit("vis_camera", rotation=_rotation(1.5, -3.0, 2.0), translation_m=(0.20, 0.03, -0.02)),
+    "ir_dist": _edit("ir_camera", distortion=(-0.25, 0.08, 0.001, -0.001, 0.0)),
+    "vis_dist": _edit("vis_camera", distortion=(0.15, -0.05, 0.0, 0.0, 0.0)),
+    "every_1": _edit("timing", vis_every=1),
+    "every_4": _edit("timing", vis_every=4, vis_offset=3),
+    "vis_late": _edit("timing", vis_every=1, vis_offset=2),  # the VIS camera started 2 frames late
+    "strip_tilt": _strip_tilt,
+}
+"""Edits of the default rig the simulator renders with (``Variant.rig``)."""
+
+
+# -- recordings stored the ways other tools store them ---------------------------------------
+
+def _tr_copy(src: Path, dst: Path, skip: tuple[str, ...] = ()) -> None:
+    if dst.exists():
+        shutil.rmtree(dst)
+    dst.mkdir(parents=True)
+    for name in ("rig.toml", "ir", "vis", "background", "gt"):
+        if name not in skip and (src / name).exists():
+            os.symlink((src / name).resolve(), dst / name)
+
+
+def _tr_map(src: Path, dst: Path, fn) -> None:
+    import cv2
+
+    dst.mkdir(parents=True, exist_ok=True)
+    for p in sorted(src.glob("*.png")):
+        cv2.imwrite(str(dst / p.name), fn(cv2.imread(str(p), cv2.IMREAD_UNCHANGED)))
+
+
+def _tr_video(fourcc: str, suffix: str, quality: float | None = None):
+    def f(src: Path, dst: Path) -> None:
+        import cv2
+
+        _tr_copy(src, dst, skip=("ir", "vis"))
+        for sub in ("ir", "vis"):
+            files = sorted((src / sub).glob("*.png"))
+            h, w = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED).shape[:2]
+            path, cc = str(dst / (sub + suffix)), cv2.VideoWriter_fourcc(*fourcc)
+            vw = (cv2.VideoWriter(path, cv2.CAP_OPENCV_MJPEG, cc, 30.0, (w, h), isColor=True) if fourcc == "MJPG"
+                  else cv2.VideoWriter(path, cc, 30.0, (w, h), isColor=True))
+            if not vw.isOpened():
+                raise RuntimeError(f"no {fourcc} encoder in this OpenCV build")
+            if quality is not None:
+                vw.set(cv2.VIDEOWRITER_PROP_QUALITY, quality)
+            for p in files:
+                vw.write(cv2.imread(str(p), cv2.IMREAD_COLOR))
+            vw.release()
+    return f
+
+
+def _tr_ir_rgb(src: Path, dst: Path) -> None:
+    import cv2
+
+    _tr_copy(src, dst, skip=("ir",))
+    _tr_map(src / "ir", dst / "ir", lambda g: cv2.cvtColor(g, cv2.COLOR_GRAY2BGR))
+
+
+def _tr_low_bits(shift: int):
+    def f(src: Path, dst: Path) -> None:  # a 16-bit capture as a (16 − shift)-bit camera stores it
+        _tr_copy(src, dst, skip=("ir", "background"))
+        _tr_map(src / "ir", dst / "ir", lambda im: im >> shift)
+        _tr_map(src / "background" / "ir", dst / "background" / "ir", lambda im: im >> shift)
+        os.symlink((src / "background" / "vis").resolve(), dst / "background" / "vis")
+    return f
+
+
+def _tr_bg1(src: Path, dst: Path) -> None:
+    _tr_copy(src, dst, skip=("background",))
+    for sub in ("ir", "vis"):
+        (dst / "background" / sub).mkdir(parents=True)
+        shutil.copy(sorted((src / "background" / sub).glob("*.png"))[1], dst / "background" / sub / "000000.png")
+
+
+def _tr_from1(src: Path, dst: Path) -> None:  # numbered from 1, as ffmpeg writes image sequences
+    _tr_copy(src, dst, skip=("ir", "vis"))
+    for sub in ("ir", "vis"):
+        (dst / sub).mkdir()
+        for p in sorted((src / sub).glob("*.png")):
+            os.symlink(p.resolve(), dst / sub / f"{int(p.stem) + 1:06d}.png")
+
+
+def _tr_extras(src: Path, dst: Path) -> None:
+    _tr_copy(src, dst, skip=("rig.toml",))
+    text = (src / "rig.toml").read_text().replace("[ir_camera]\n", "[ir_camera]\nserial = \"IR-0042\"\n")
+    (dst / "rig.toml").write_text("comment = \"third party\"\n" + text + "\n[vendor]\nname = \"acme\"\n")
+    (dst / "README.txt").write_text("captured elsewhere\n")
+
+
+TRANSFORMS = {
+    "video_mkv": _tr_video("FFV1", ".mkv"),            # lossless
+    "video_mjpg": _tr_video("MJPG", ".avi", 95.0),     # JPEG quality 95
+    "video_mp4": _tr_video("mp4v", ".mp4"),            # MPEG-4 part 2 at OpenCV's default bit rate
+    "ir_rgb": _tr_ir_rgb,
+    "ir_12bit": _tr_low_bits(4),
+    "ir_10bit": _tr_low_bits(6),
+    "bg1": _tr_bg1,
+    "from1": _tr_from1,
+    "extras": _tr_extras,
+}
+"""Rewrites of a simulated recording (``Variant.transform``): src folder → dst folder."""
 
 
 _COMBO = ("--sx", "-0.45", "--strip-columns", "600:632", "--waveform", "sawtooth")
@@ -94,6 +244,14 @@ VARIANTS: dict[str, Variant] = {
     "walk_default": Variant(scene="walk"),
     "walk_sx_neg": Variant(scene="walk", simulate=("--sx", "-0.45")),
     "walk_combo": Variant(scene="walk", simulate=_COMBO),
+    # rigs and stores of other simulators and rigs (RECORDING.md allows them all)
+    **{k: Variant(rig=k) for k in RIG_EDITS},
+    "walk_vis_800": Variant(scene="walk", rig="vis_800"),
+    "walk_ir_dist": Variant(scene="walk", rig="ir_dist"),
+    "bg_laser_off": Variant(simulate=("--background-laser-off",)),
+    **{k: Variant(transform=k) for k in ("video_mkv", "video_mjpg", "video_mp4", "ir_rgb", "bg1", "from1", "extras")},
+    "ir_12bit": Variant(simulate=("--bit-depth", "16"), transform="ir_12bit", base="bit16"),
+    "ir_10bit": Variant(simulate=("--bit-depth", "16"), transform="ir_10bit", base="bit16"),
 }
 
 
@@ -144,9 +302,22 @@ def run_variant(name: str, work: Path, seconds: float, seed: int, reuse: bool = 
     rec, out, ev = work / name / "rec", work / name / "out", work / name / "eval"
     res: dict = dict(variant=name, scene=scene, simulate=sim_flags, reconstruct=rec_flags, seconds_captured=secs)
     exe = [sys.executable, "-m", "irdepth"]
+    if v.rig:
+        from irdepth.rig import default_rig, save_rig  # the contract's rig.toml, read by any code
+
+        w_h = [int(sim_flags[sim_flags.index(f) + 1]) if f in sim_flags else d
+               for f, d in (("--width", 640), ("--height", 480))]
+        (work / name).mkdir(parents=True, exist_ok=True)
+        save_rig(RIG_EDITS[v.rig](default_rig(*w_h)), work / name / "rig_sim.toml")
+        sim_flags = [*sim_flags, "--rig", str(work / name / "rig_sim.toml")]
     sim_cmd = ["simulate", "--scene", scene, "--seconds", str(secs), "--seed", str(seed), *sim_flags]
     stamp = work / name / "simulate.json"
-    if reuse and (rec / "gt" / "meta.json").exists() and stamp.exists() and json.loads(stamp.read_text()) == sim_cmd:
+    b = work / base_name(name)
+    if v.transform and not v.rig and (b / "simulate.json").exists() and (b / "rec" / "gt" / "meta.json").exists() \
+            and json.loads((b / "simulate.json").read_text()) == sim_cmd:
+        rec = b / "rec"  # the base's recording, simulated with the same flags: rewrite that one
+        res["t_simulate_s"] = 0.0
+    elif reuse and (rec / "gt" / "meta.json").exists() and stamp.exists() and json.loads(stamp.read_text()) == sim_cmd:
         res["t_simulate_s"] = 0.0  # the recording of an earlier run with the same flags
     else:
         stamp.unlink(missing_ok=True)
@@ -156,9 +327,18 @@ def run_variant(name: str, work: Path, seconds: float, seed: int, reuse: bool = 
             res.update(status="simulate failed", error=_last_line(se) or _last_line(so))
             return res
         stamp.write_text(json.dumps(sim_cmd))
+    # The checker reads PNG folders numbered from 0: a rewritten recording is checked as simulated.
     rc, dt, so, se = _run([sys.executable, str(CHECK_RECORDING), str(rec), "--gt"])
     res["check_ok"] = rc == 0
     res["check"] = [ln for ln in so.splitlines() if ln.startswith("FAIL")] or [_last_line(so)]
+    if v.transform:
+        tr = work / name / "rec_tr"
+        try:
+            TRANSFORMS[v.transform](rec, tr)
+        except Exception as e:  # noqa: BLE001 — a failed row, not a failed benchmark
+            res.update(status="transform failed", error=f"{type(e).__name__}: {e}")
+            return res
+        rec = tr
     if v.drop_rig_keys:
         edited = work / name / "rig_edited.toml"
         _drop_rig_keys(rec / "rig.toml", edited, v.drop_rig_keys)
@@ -270,6 +450,7 @@ def main() -> None:
                   f"{' '.join(v.reconstruct) or '-'}" + (f"; {v.seconds:g} s" if v.seconds else "")
                   + (f"; seed {v.seed}" if v.seed is not None else "")
                   + (f"; rig.toml without {', '.join(v.drop_rig_keys)}" if v.drop_rig_keys else "")
+                  + (f"; rig {v.rig}" if v.rig else "") + (f"; stored as {v.transform}" if v.transform else "")
                   + f"; compared with {base_name(k)}")
         return
     names = a.variants.split(",") if a.variants else list(VARIANTS)
