@@ -15,7 +15,16 @@ filters with the same compiled kernels — the two paths give the same segments)
    neighbours: the vertex of the parabola through the logarithms of the three values (exact for a
    Gaussian-shaped gradient peak, which a blurred soft stripe edge gives; the plain parabola
    through the values, ``subpixel="parabola"``, is off by up to 0.03 px on such peaks). On the
-   simulator's fronto-parallel board the median error is 0.05 px.
+   simulator's fronto-parallel board the median error is 0.05 px. **Shading** — the
+   foreshortening that falls steeply towards a limb, the fall-off, the albedo — multiplies the
+   stripe light and tilts each peak towards the brighter side (0.2–0.5 px at 1–3 px from the
+   outline on ``walk``). So the peaks (steps 2–3) are taken on the gradient of the frame
+   divided by its envelopes, (I − D)/(E − D) (:func:`stripe_envelopes`: the closing and the
+   opening of each row by one stripe period, inside the silhouette, averaged over 1.25
+   periods), where the pattern holds both envelopes around the edge (``envelope_guard``);
+   threshold and strength stay the frame's own. With the true envelopes (rendered without the
+   stripes) the recall of the edge pixels on ``walk`` would be 0.957 instead of 0.921; the
+   estimated ones give 0.930.
 4. **Polarity**: the sign of the gradient (+1 dark→bright read left to right).
 5. **Clipping to the silhouette**: edge pixels outside it are dropped.
 6. **Linking** row to row into segments of one polarity (numba, :func:`_link_kernel`): a pixel
@@ -68,14 +77,14 @@ light on the left, Sx = −0.45 m; 13.6 % → 8.3 % with a sawtooth sweep), 3.8 
 line-depth errors 7.3 % → 5.4 % of the identified foreground line pixels (walk), 4.3 % → 2.6 %
 (occlude), with as many correct pixels within 2.5 %.
 
-Recall of the true foreground stripe-edge pixels within 0.5 px: 0.92 (walk), 0.93 (objects),
-0.999 (planes); 0.96 / 0.94 / 0.999 of those ≥ 3 px (along the row) from the outline. What is
-missed is mostly *found, but 0.5–1.5 px off* (walk: 74 % of the misses, three quarters of them
-within 3 px of the outline): there the shading falls towards the limb, the edge's dark side can
-lie beyond the outline, and a stripe edge within a pixel of an occluding contour mixes with it
-(the gradient peak moves away from the outline by 0.2–0.4 px at 2–4 px from it); on the
-objects, the ends of each edge where it meets the outline above and below. Edges not detected
-at all are 17 % of the misses, edges outside the silhouette 5 %, inside the laser band 2 %.
+Recall of the true foreground stripe-edge pixels within 0.5 px (30 frames, 640×480): 0.924
+(walk), 0.930 (objects), 0.999 (planes); without the envelope normalisation
+(``normalize=False``) 0.916, 0.923, 0.999. What is missed is mostly *found, but 0.5–1.5 px
+off*, three quarters of it within 3 px of the outline: there the shading falls steeply towards
+the limb, the edge's dark side can lie beyond the outline, and a stripe edge within a pixel of
+an occluding contour mixes with it; on the objects, weak, stretched edges on the box's faces
+lit at a grazing angle. (The simulator samples each pixel at its centre: where a limb
+compresses the penumbra below a pixel, the image holds no sub-pixel position at all.)
 
 Not every vertical edge is a stripe edge: the subject's outline and the border of its cast
 shadow give segments too (METHOD.md, pitfalls); the identification stage must refuse them.
@@ -92,7 +101,7 @@ from irdepth.errors import InputError
 from irdepth.hline import HEIGHT_PX, band_gap_px, band_mask, check_mask, to_float_frame
 from irdepth.types import HLine, VLines
 
-__all__ = ["edge_pixels", "link_edges", "detect_vlines", "SUBPIXEL_METHODS"]
+__all__ = ["edge_pixels", "stripe_envelopes", "link_edges", "detect_vlines", "SUBPIXEL_METHODS"]
 
 _ROWS_121 = np.array([[0.25], [0.5], [0.25]], np.float32)
 
@@ -110,7 +119,136 @@ STRENGTH_WINDOW_PX = 16
 """Default reach of the weak-segment test, pixels (one 16 px stripe period)."""
 
 
-def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "gaussian"):
+def stripe_envelopes(smoothed, inside=None, *, period_px: float = STRENGTH_WINDOW_PX):
+    """The bright and the dark envelope of the stripe pattern along each row.
+
+    The stripe light's brightness at a stripe edge is multiplied by everything that varies
+    smoothly over the surface — the foreshortening, which falls steeply towards a limb, the
+    fall-off with distance, the albedo. That factor tilts the edge's gradient peak towards the
+    brighter side (by 0.2–0.5 px at 1–3 px from the subject's outline on the simulator's
+    ``walk``: there the edges lie half a pixel or more off). Dividing it out first removes
+    the tilt: the bright envelope E is the closing of the row by one stripe period (the
+    dark stripes filled with the level of the bright ones around them), the dark envelope D
+    its opening, both averaged along the row over 1.25 periods so that they are smooth across
+    an edge; (I − D)/(E − D) is then the screen's transmission, whatever the shading. Only
+    pixels inside the silhouette take part (the wall beyond the outline has its own
+    brightness).
+
+    Parameters
+    ----------
+    smoothed : ndarray (H, W) float32
+        The frame after the [1, 2, 1]/4 smoothing across rows (8-bit DN).
+    inside : ndarray (H, W) bool or uint8, optional
+        The silhouette; None: the whole frame.
+    period_px : float, keyword-only
+        The stripe period, pixels (default 16; ``silhouette.stripe_period_px`` measures it).
+
+    Returns
+    -------
+    bright, dark : ndarray (H, W) float32
+        8-bit DN; outside ``inside`` both are the smoothed frame itself.
+    """
+    sm = np.ascontiguousarray(smoothed, np.float32)
+    if sm.ndim != 2:
+        raise InputError(f"stripe_envelopes: expected a 2-D image, got shape {sm.shape}")
+    if not (math.isfinite(period_px) and period_px >= 2):
+        raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
+    m = np.ones(sm.shape, np.uint8) if inside is None else \
+        check_mask(inside, "silhouette", sm.shape).view(np.uint8)
+    return _envelopes(sm, m, period_px)[:2]
+
+
+def _envelopes(sm, inside_u8, period_px):
+    """(bright, dark, closing − opening before the averaging) of :func:`stripe_envelopes`."""
+    return _envelope_kernel(sm, inside_u8, int(round(period_px)) // 2,
+                            (int(round(1.25 * period_px)) | 1) // 2)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _running_max(x, n, r, out, buf_g, buf_h):
+    """out[j] = max(x[j − r … j + r]) for j < n, values beyond 0 … n − 1 being −inf (van Herk /
+    Gil–Werman: three comparisons per value whatever the window). ``x`` holds n values after r
+    −inf of padding on each side (``x[r + j]`` is value j); the buffers hold ≥ n + 3r + 1."""
+    k = 2 * r + 1
+    m = n + 2 * r
+    for b0 in range(0, m, k):
+        b1 = min(b0 + k, m)
+        acc = x[b0]
+        buf_g[b0] = acc
+        for i in range(b0 + 1, b1):
+            acc = max(acc, x[i])
+            buf_g[i] = acc
+        acc = x[b1 - 1]
+        buf_h[b1 - 1] = acc
+        for i in range(b1 - 2, b0 - 1, -1):
+            acc = max(acc, x[i])
+            buf_h[i] = acc
+    for j in range(n):
+        out[j] = max(buf_h[j], buf_g[j + 2 * r])
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _envelope_kernel(sm, inside, r, rs):
+    """Bright and dark envelopes (:func:`stripe_envelopes`): per row, over the span of the
+    inside pixels, the closing and the opening by 2r + 1 columns, then the mean of the inside
+    pixels over 2rs + 1 columns."""
+    H, W = sm.shape
+    bright = sm.copy()
+    dark = sm.copy()
+    span = np.zeros((H, W), np.float32)
+    L = W + 3 * r + 2
+    ninf = np.float32(-np.inf)
+    x = np.full(L, ninf, np.float32)
+    t1 = np.empty(W, np.float32)
+    bg = np.empty(L, np.float32)
+    bh = np.empty(L, np.float32)
+    cs = np.empty(W + 1, np.float64)
+    cm = np.empty(W + 1, np.int64)
+    for row in range(H):
+        j0 = W
+        j1 = -1
+        for j in range(W):
+            if inside[row, j]:
+                j0 = min(j0, j)
+                j1 = j
+        if j1 < 0:
+            continue
+        n = j1 - j0 + 1
+        cm[0] = 0
+        for j in range(n):
+            cm[j + 1] = cm[j] + (1 if inside[row, j0 + j] else 0)
+        for side in range(2):
+            sg = np.float32(1.0 if side == 0 else -1.0)   # bright: closing; dark: opening
+            for j in range(n):
+                x[r + j] = sg * sm[row, j0 + j] if inside[row, j0 + j] else ninf
+            for j in range(n, n + r):
+                x[r + j] = ninf
+            _running_max(x, n, r, t1, bg, bh)
+            for j in range(n):
+                x[r + j] = -t1[j] if inside[row, j0 + j] else ninf
+            _running_max(x, n, r, t1, bg, bh)
+            # Mean over the inside pixels of 2rs + 1 columns.
+            cs[0] = 0.0
+            for j in range(n):
+                cs[j + 1] = cs[j] + (-sg * t1[j] if inside[row, j0 + j] else 0.0)
+                if inside[row, j0 + j]:
+                    span[row, j0 + j] += -t1[j]   # closing, then less the opening
+            out = bright if side == 0 else dark
+            for j in range(n):
+                if inside[row, j0 + j]:
+                    a = max(j - rs, 0)
+                    b = min(j + rs + 1, n)
+                    out[row, j0 + j] = (cs[b] - cs[a]) / max(cm[b] - cm[a], 1)
+    return bright, dark, span
+
+
+ENVELOPE_FLOOR_DN = 2.0
+"""Least E − D of the normalisation, 8-bit DN (below it the pattern has no contrast)."""
+
+
+def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "gaussian",
+                silhouette=None, normalize: bool = True, period_px: float = STRENGTH_WINDOW_PX,
+                envelope_guard: float = 0.25):
     """Edge pixels of one frame: thinned horizontal-gradient maxima with sub-pixel column.
 
     Parameters
@@ -123,6 +261,21 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
         darkest clothing about 6).
     subpixel : {"gaussian", "parabola"}, keyword-only
         Peak estimator (see the module notes).
+    silhouette : ndarray (H, W) bool, optional, keyword-only
+        The pixels whose brightness makes the envelopes (:func:`stripe_envelopes`); None: the
+        whole frame. Edges are not clipped to it here (:func:`link_edges` does that).
+    normalize : bool, keyword-only
+        Find the peaks on the gradient of the envelope-normalised frame (default True; see
+        :func:`stripe_envelopes`); the threshold and the strength stay those of the frame's
+        own gradient.
+    period_px : float, keyword-only
+        Stripe period, pixels, of the envelopes (default 16).
+    envelope_guard : float, keyword-only
+        The envelopes are used at an edge only where the closing less the opening (before
+        their averaging) is at least this share of the frame's own range over the four pixels
+        around the edge (default 0.25). Where the pattern is not periodic within a period
+        there (a single step, a dark region or a stripe wider than the period next to the
+        edge) they collapse onto the frame, and the plain gradient is used.
 
     Returns
     -------
@@ -140,21 +293,50 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
         raise InputError(f"subpixel must be one of {', '.join(SUBPIXEL_METHODS)}, "
                          f"got {subpixel!r}")
     img = to_float_frame(frame)
+    H, W = img.shape
+    ins = None if silhouette is None else check_mask(silhouette, "silhouette", (H, W))
+    guard = _check_guard(envelope_guard)
     # Horizontal gradient: [1, 2, 1]/4 across rows, then the difference of neighbouring columns,
     # which sits between them (column c + ½). Its support is two columns, not three as a
     # central difference's: an edge next to the subject's outline is less pulled by it.
     sm = cv2.filter2D(img, cv2.CV_32F, _ROWS_121, borderType=cv2.BORDER_REPLICATE)
     g = sm[:, 1:] - sm[:, :-1]  # (H, W − 1), at columns 0.5 … W − 1.5
     mag = np.abs(g)
-    # Non-maximum suppression along the row (first and last column cannot be peaks).
-    mid = mag[:, 1:-1]
-    peak = (mid > mag[:, :-2]) & (mid >= mag[:, 2:]) & (mid > float(threshold))
+    if normalize:
+        if not (math.isfinite(period_px) and period_px >= 2):
+            raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
+        m = np.ones((H, W), np.uint8) if ins is None else ins.view(np.uint8)
+        E, D, span = _envelopes(sm, m, period_px)
+        nrm = (sm - D) / np.maximum(E - D, np.float32(ENVELOPE_FLOOR_DN))
+        gn = nrm[:, 1:] - nrm[:, :-1]
+        # Where the envelopes hold the edge: the closing less the opening, before their
+        # averaging, over the four pixels c − 1 … c + 2 against the frame's range there (a
+        # dark region wider than a period next to the edge has no bright envelope).
+        win = np.lib.stride_tricks.sliding_window_view(sm, 4, axis=1)  # (H, W − 3)
+        rng = win.max(axis=2) - win.min(axis=2)
+        lo = np.lib.stride_tricks.sliding_window_view(span, 4, axis=1).min(axis=2)
+        valid = np.zeros((H, W - 1), bool)
+        valid[:, 1:-1] = lo >= guard * rng
+    else:
+        gn = g
+        valid = np.zeros(g.shape, bool)
+    # Non-maximum suppression along the row (first and last column cannot be peaks), on the
+    # normalised gradient where the envelopes hold the edge (|normalised gradient| of the two
+    # neighbours; the peak itself must have the sign of the frame's own gradient), else on
+    # |gradient|.
+    sg = np.where(g[:, 1:-1] > 0, 1.0, -1.0).astype(np.float32)
+    ok = valid[:, 1:-1]
+    v0 = np.where(ok, np.abs(gn[:, :-2]), mag[:, :-2])
+    v1 = np.where(ok, sg * gn[:, 1:-1], mag[:, 1:-1])
+    v2 = np.where(ok, np.abs(gn[:, 2:]), mag[:, 2:])
+    peak = (v1 > v0) & (v1 >= v2) & (v1 > 0) & (mag[:, 1:-1] > float(threshold))
     r, c = np.nonzero(peak)
+    m0, m1, m2 = v0[r, c], v1[r, c], v2[r, c]
     c = c + 1
-    m0, m1, m2 = mag[r, c - 1], mag[r, c], mag[r, c + 1]
     # Sub-pixel position of the peak
     if subpixel == "gaussian":
-        l0, l1, l2 = (np.log(np.maximum(x, 1e-3)) for x in (m0, m1, m2))
+        floor = np.where(ok[r, c - 1], 1e-4, 1e-3)
+        l0, l1, l2 = (np.log(np.maximum(x, floor)) for x in (m0, m1, m2))
     else:
         l0, l1, l2 = m0, m1, m2
     den = l0 - 2.0 * l1 + l2
@@ -163,15 +345,23 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     off = np.clip(off, -0.5, 0.5)
     pol = np.where(g[r, c] > 0, 1, -1).astype(np.int8)
     return (r.astype(np.int32), c.astype(np.float64) + 0.5 + off.astype(np.float64), pol,
-            m1.astype(np.float32))
+            mag[r, c].astype(np.float32))
+
+
+def _check_guard(v) -> float:
+    if not (math.isfinite(v) and v >= 0):
+        raise InputError(f"envelope_guard must be a number >= 0, got {v!r}")
+    return float(v)
 
 
 @numba.njit(cache=True, nogil=True)
-def _edge_kernel(img, threshold, gaussian, inside):
+def _edge_kernel(img, threshold, gaussian, inside, bright, dark, span, normalize, guard,
+                 floor_dn):
     """:func:`edge_pixels` in one pass, keeping only pixels whose rounded column is ``inside``.
 
-    ``inside`` is an (H, W) uint8 image. Returns rows, cols_px, polarity, strength in row-major
-    order (sorted by row, then column).
+    ``inside`` is an (H, W) uint8 image; ``bright``, ``dark`` and ``span`` the envelopes
+    (:func:`_envelopes`, used when ``normalize``). Returns rows, cols_px, polarity,
+    strength in row-major order (sorted by row, then column).
     """
     H, W = img.shape
     cap = 1024
@@ -181,10 +371,12 @@ def _edge_kernel(img, threshold, gaussian, inside):
     strs = np.empty(cap, np.float32)
     n = 0
     sm = np.empty(W, np.float32)
+    nrm = np.empty(W, np.float32)
     mag = np.empty(max(W - 1, 1), np.float32)
     g = np.empty(max(W - 1, 1), np.float32)
+    gn = np.empty(max(W - 1, 1), np.float32)
     for r in range(H):
-        # Only the span of the row that holds inside pixels (and two columns more each side).
+        # Only the span of the row that holds inside pixels (and three columns more each side).
         j0 = W
         j1 = -1
         for j in range(W):
@@ -200,21 +392,42 @@ def _edge_kernel(img, threshold, gaussian, inside):
         rb = min(r + 1, H - 1)
         for j in range(j0, j1 + 1):
             sm[j] = 0.25 * img[ra, j] + 0.5 * img[r, j] + 0.25 * img[rb, j]
+            if normalize:
+                nrm[j] = (sm[j] - dark[r, j]) / max(bright[r, j] - dark[r, j], floor_dn)
         for j in range(j0, j1):
             g[j] = sm[j + 1] - sm[j]
             mag[j] = abs(g[j])
+            gn[j] = nrm[j + 1] - nrm[j] if normalize else g[j]
         for c in range(max(j0 + 1, 1), min(j1 - 1, W - 2)):
-            m1 = mag[c]
-            if not (m1 > threshold and m1 > mag[c - 1] and m1 >= mag[c + 1]):
+            if not mag[c] > threshold:
                 continue
             if inside[r, c] == 0 and inside[r, c + 1] == 0:
                 continue  # the rounded column is c or c + 1
-            m0 = mag[c - 1]
-            m2 = mag[c + 1]
+            s = 1.0 if g[c] > 0 else -1.0
+            use = False
+            if normalize:
+                # The envelopes hold the edge: the closing less the opening over the four
+                # pixels c − 1 … c + 2 against the frame's range there.
+                lo = min(min(span[r, c - 1], span[r, c]), min(span[r, c + 1], span[r, c + 2]))
+                vmax = max(max(sm[c - 1], sm[c]), max(sm[c + 1], sm[c + 2]))
+                vmin = min(min(sm[c - 1], sm[c]), min(sm[c + 1], sm[c + 2]))
+                use = lo >= guard * (vmax - vmin)
+            if use:
+                m0 = abs(gn[c - 1])
+                m1 = s * gn[c]
+                m2 = abs(gn[c + 1])
+                fl = 1e-4
+            else:
+                m0 = mag[c - 1]
+                m1 = mag[c]
+                m2 = mag[c + 1]
+                fl = 1e-3
+            if not (m1 > m0 and m1 >= m2 and m1 > 0):
+                continue
             if gaussian:
-                l0 = math.log(max(m0, 1e-3))
-                l1 = math.log(max(m1, 1e-3))
-                l2 = math.log(max(m2, 1e-3))
+                l0 = math.log(max(m0, fl))
+                l1 = math.log(max(m1, fl))
+                l2 = math.log(max(m2, fl))
             else:
                 l0, l1, l2 = m0, m1, m2
             den = l0 - 2.0 * l1 + l2
@@ -238,7 +451,7 @@ def _edge_kernel(img, threshold, gaussian, inside):
             rows[n] = r
             cols[n] = col
             pols[n] = 1 if g[c] > 0 else -1
-            strs[n] = m1
+            strs[n] = mag[c]
             n += 1
     return rows[:n].copy(), cols[:n].copy(), pols[:n].copy(), strs[:n].copy()
 
@@ -794,7 +1007,8 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
                   max_kink: float = 0.3, max_jump_px: float = 0.4, split_noise_z: float = 2.0,
                   max_strength_step: float = 0.0, outline_px: float = 0.0,
                   min_piece_px: int = 3, min_relative_strength: float = 0.2,
-                  strength_window_px: int = STRENGTH_WINDOW_PX) -> VLines:
+                  strength_window_px: int = STRENGTH_WINDOW_PX, normalize: bool = True,
+                  period_px: float | None = None, envelope_guard: float = 0.25) -> VLines:
     """V-line segments of one IR frame, clipped to its silhouette.
 
     Parameters
@@ -806,8 +1020,12 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
     hline : HLine, optional, keyword-only
         The frame's H-line; its band (``band_height_px`` plus 2 px each side) is where gaps of
         up to ``band_gap_rows`` are bridged.
-    threshold, subpixel : keyword-only
-        See :func:`edge_pixels` (defaults 3 DN/px, ``"gaussian"``).
+    threshold, subpixel, normalize, envelope_guard : keyword-only
+        See :func:`edge_pixels` (defaults 3 DN/px, ``"gaussian"``, True, 0.25).
+    period_px : float, optional, keyword-only
+        Stripe period of the envelopes (:func:`stripe_envelopes`), pixels; None (the default):
+        ``strength_window_px``, which is one stripe period too (the pipeline sets it from the
+        measured period).
     link_px, start_link_px, max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, \
 min_length_px, split, split_window_rows, split_min_window_rows, max_kink, max_jump_px, \
 split_noise_z, max_strength_step, outline_px, min_piece_px, min_relative_strength, \
@@ -857,7 +1075,18 @@ strength_window_px : keyword-only
     sp = _split_args(ins, split, split_window_rows, split_min_window_rows, max_kink,
                      max_jump_px, split_noise_z, max_strength_step, outline_px, min_piece_px)
     weak = _weak_args(min_relative_strength, strength_window_px)
-    r, c, p, st = _edge_kernel(img, np.float32(threshold), subpixel == "gaussian", ins)
+    guard = _check_guard(envelope_guard)
+    if normalize:
+        sm = cv2.filter2D(img, cv2.CV_32F, _ROWS_121, borderType=cv2.BORDER_REPLICATE)
+        per = float(strength_window_px if period_px is None else period_px)
+        if not (math.isfinite(per) and per >= 2):
+            raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
+        E, D, span = _envelopes(sm, ins, per)
+    else:
+        E = D = span = np.zeros((1, 1), np.float32)
+    r, c, p, st = _edge_kernel(img, np.float32(threshold), subpixel == "gaussian", ins, E, D,
+                               span, bool(normalize), np.float32(guard),
+                               np.float32(ENVELOPE_FLOOR_DN))
     return _link(r, c, p, st.astype(np.float64), ins, band, H, link_px, start_link_px,
                  max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px,
                  split=sp, weak=weak)
