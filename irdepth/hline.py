@@ -49,7 +49,9 @@ speed). The stage is split so that a streaming pipeline can hold a few frames' e
      Columns that a chosen curve bridges take its row where the band is still there, weaker
      (hysteresis).
    * **Sub-pixel centre.** The centroid of the row-smoothed residual above half its peak within
-     half a band height (a complete band is symmetric about its centre).
+     half a band height (a complete band is symmetric about its centre) — or, where the band
+     lies on a slope or is partly covered, the middle of its two edges if they are a band
+     height apart (``edge_width_tol``, ``edge_shift_px``).
 
    The hot loops (the box filters, the row smoothing, the peaks, the band runs, the curves and
    the path) are compiled with numba; ``bench/bench_features.py`` measures the stage.
@@ -728,6 +730,49 @@ def _centroid(prof_img: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: float
     return rows + (w * offs[:, None]).sum(axis=0) / np.maximum(wsum, 1e-12)
 
 
+def _band_centre(prof_img: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: float,
+                 width_tol: float, min_shift_px: float) -> np.ndarray:
+    """Sub-pixel band centre per column: the centroid (:func:`_centroid`), or the middle of the
+    band's two edges where those differ.
+
+    The centroid of a band lying on a brightness slope (a moving subject's stripe or shading
+    that the other frames do not cancel) or partly covered leans to the brighter side. The
+    band's own edges — the steepest rise above the centre and the steepest fall below it,
+    within half a band and 2 px more, each to a sub-pixel by a parabola — lie a band height
+    apart whatever the slope; where they do (within ``width_tol`` band heights) and their
+    middle differs from the centroid by more than ``min_shift_px``, the middle is taken.
+    """
+    cen = _centroid(prof_img, rows, cols, h)
+    if len(rows) == 0:
+        return cen
+    H = prof_img.shape[0]
+    k = int(math.ceil(0.5 * h)) + 2
+    offs = np.arange(-k, k + 1)
+    prof = prof_img[np.clip(rows[None, :] + offs[:, None], 0, H - 1), cols[None, :]]
+    d = (prof[1:] - prof[:-1]).astype(np.float64)       # between rows, at offs[:-1] + 0.5
+    pos = offs[:-1] + 0.5
+    n = len(pos)
+
+    def steepest(a):
+        i = np.argmax(a, axis=0)
+        j = np.arange(a.shape[1])
+        a1 = a[i, j]
+        a0 = np.where(i > 0, a[np.maximum(i - 1, 0), j], a1)
+        a2 = np.where(i < n - 1, a[np.minimum(i + 1, n - 1), j], a1)
+        a0 = np.where(np.isfinite(a0), a0, a1)
+        a2 = np.where(np.isfinite(a2), a2, a1)
+        den = a0 - 2.0 * a1 + a2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            off = np.where(den < 0, 0.5 * (a0 - a2) / den, 0.0)
+        return pos[i] + np.clip(off, -0.5, 0.5)
+
+    top = steepest(np.where(pos[:, None] <= 1.5, d, -np.inf))     # the rise, above
+    bot = steepest(np.where(pos[:, None] >= -1.5, -d, -np.inf))   # the fall, below
+    mid = rows + 0.5 * (top + bot)
+    use = (np.abs((bot - top) - h) <= width_tol * h) & (np.abs(mid - cen) > min_shift_px)
+    return np.where(use, mid, cen)
+
+
 def _evidence(x, name: str) -> tuple[np.ndarray, np.ndarray | None]:
     """(frame, own response or None) of a laser evidence array (:func:`hline_candidates`).
 
@@ -776,6 +821,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  gap_threshold: float | None = None, centre_smooth_px: float = 2.0,
                  xor_tol_px: int = 1, height_px: float = HEIGHT_PX, moving_own: bool = True,
                  motion_window_px: int = 3, own_residual: float = 1.0,
+                 edge_width_tol: float = 0.25, edge_shift_px: float = 0.3,
                  _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
 
@@ -881,6 +927,15 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     centre_smooth_px : float, keyword-only
         Standard deviation of the smoothing along rows of the residual before the centroid,
         pixels (default 2).
+    edge_width_tol, edge_shift_px : float, keyword-only
+        The centre is the middle of the band's two edges (its steepest rise above and fall
+        below) instead of the centroid where those lie a band height apart within
+        ``edge_width_tol`` band heights (default 0.25) and their middle is more than
+        ``edge_shift_px`` from the centroid (default 0.3 px): the centroid of a band on a
+        brightness slope that the other frames do not cancel (a moving subject's stripes and
+        shading) or of a partly covered band leans to the brighter side, the edges do not
+        (walk, 30 frames at 640×480: recall within 1 px 0.960 → 0.964, false columns 2.5 % →
+        2.1 %; objects 0.976 → 0.977, 1.6 % → 1.5 %; planes unchanged).
     xor_tol_px : int, keyword-only
         Tolerance of "the same place" of the mask XOR, pixels (default 1).
     height_px : float, keyword-only
@@ -927,7 +982,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("min_width", min_width), ("max_width", max_width),
                     ("low_level", low_level), ("low_width", low_width),
                     ("residual_asymmetry", residual_asymmetry), ("motion_dn", motion_dn),
-                    ("own_residual", own_residual)):
+                    ("own_residual", own_residual), ("edge_width_tol", edge_width_tol),
+                    ("edge_shift_px", edge_shift_px)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
@@ -1089,7 +1145,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
 
     # Sub-pixel centre: centroid of the residual's band (of the response without other frames).
     if res is not None:
-        out[cols] = _centroid(rs, rows, cols, h)
+        out[cols] = _band_centre(rs, rows, cols, h, float(edge_width_tol),
+                                 float(edge_shift_px))
         # A band whose brightness steps inside it: the middle of its extent.
         low = np.isfinite(mids)
         out[cols[low]] = mids[low]

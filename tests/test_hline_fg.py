@@ -7,6 +7,8 @@ more are in ``bench/bench_hline.py``'s output.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -68,3 +70,28 @@ def test_bad_moving_parameters_raise_one_line(objects, name, value, msg):
     with pytest.raises(InputError, match=msg):
         locate_hline(cands[1][1], cands[1][0], prev_response=cands[0][1],
                      next_response=cands[2][1], **{name: value})
+
+
+@pytest.mark.parametrize("c0", [40.3, 40.0, 39.7])
+def test_band_centre_on_a_brightness_slope_is_the_middle_of_its_edges_within_0_05px(c0):
+    # A 7.5-row band (edges blurred by σ 1 row) on a background that falls by 4 or 8 DN per row,
+    # as a moving subject's shading leaves in the residual: the centroid leans to the bright
+    # side by 0.3–1.0 rows, the middle of the band's two edges stays within 0.05 rows.
+    from scipy.special import erf
+
+    from irdepth.hline import _band_centre, _centroid
+    H, W, h = 80, 4, 7.5
+    y = np.arange(H)[:, None].astype(np.float64)
+    band = 0.5 * (erf((y - (c0 - h / 2)) / math.sqrt(2)) - erf((y - (c0 + h / 2)) / math.sqrt(2)))
+    rows, cols = np.full(W, int(round(c0))), np.arange(W)
+    for slope in (4.0, 8.0):
+        prof = np.repeat(np.clip(80 - slope * (y - 40), 0, None) * (y < 60) + 60 * band, W,
+                         axis=1).astype(np.float32)
+        mid = _band_centre(prof, rows, cols, h, 0.25, 0.3)
+        cen = _centroid(prof, rows, cols, h)
+        assert np.all(np.abs(mid - c0) <= 0.05), mid - c0
+        assert np.all(np.abs(cen - c0) >= 0.3), cen - c0
+    # On a flat background both are the centroid.
+    prof = np.repeat(10 + 60 * band, W, axis=1).astype(np.float32)
+    np.testing.assert_allclose(_band_centre(prof, rows, cols, h, 0.25, 0.3),
+                               _centroid(prof, rows, cols, h))
