@@ -57,7 +57,8 @@ TOL = dict(
     ident=0.003,          # objects, identified fraction, mirrored vs original (measured 0.000)
     gross=0.002,          # … gross fraction (measured 0.0002)
     coverage=0.002,       # … dense coverage (measured 0.0000)
-    depth_mm=1.0,         # … dense median and p90 |z − z_true| (measured 0.0 mm)
+    depth_mm=1.5,         # … dense median and p90 |z − z_true|: depth PNGs hold whole mm, so
+                          # these move in 1 mm steps (measured 0.0 / 1.0 mm)
     vis_iou=0.002,        # … VIS silhouette IoU (measured 0.0000)
 )
 
