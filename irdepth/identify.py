@@ -36,6 +36,13 @@ The ways this goes wrong were found on the simulator's ground truth, and each ha
 * *lines that leave their stripe edge* — a segment that follows a stripe edge and then the
   subject's outline or an occluding contour has one α; the rows whose depth departs from every
   prediction its identified row neighbours give are cut off, unidentified (``cut_off_plane``);
+* *lines that end near the band* — a crossing that leaves fewer than ``cross_vline_margin_px``
+  rows on one side is *weak*: it teaches neither the catalogue nor the step (a few wrong ones
+  break the catalogue's lattice) and identifies its line only if it snaps to a trusted plane
+  (``cross_weak_margin_px``);
+* *lines that grow or shrink between frames* — a fragment cut by the band, a stripe edge running
+  farther along a turning limb: a link whose shorter line lies along the longer one scores the
+  shorter one's coverage (``link_cover``), so that the chain back to a crossing holds;
 * *drifting onto contours* — optionally (off by default), a line with weak support (no row
   neighbour, or a small share of its parent) inherits α only if it lines up closely with the
   parent: a stripe edge moves between frames only as its surface moves in depth, an occluding
@@ -143,6 +150,19 @@ class IdentifyConfig:
     # -- intra-frame crossings ------------------------------------------------------------------
     cross_vline_margin_px: float = 5.0
     """The V-line must run on at least this many rows above and below the crossing."""
+    cross_weak_margin_px: float | None = 2.0
+    """A *weak* crossing: the V-line runs on at least this many rows (fewer than
+    ``cross_vline_margin_px``) above and below the crossing. A weak crossing teaches neither the
+    catalogue nor the step, and identifies its line only where its α snaps to a trusted
+    catalogue plane; a line with a strong crossing uses only its strong ones. None: no weak
+    crossings. Why the split: with every crossing at a 2-row margin (cross_vline_margin_px 2)
+    the walk's identified fraction fell from 0.645 to 0.411 — a few wrong crossings at line ends
+    near the band (17 of 281 on true stripe edges, > 0.5 step off) entered the catalogue, and its
+    +1 lattice failed while the −1 lattice locked onto a third of the true period (α step 0.0137
+    → 0.0047), which broke snapping and counting. Measured with weak crossings at 2 rows
+    (``bench/bench_identify.py``, 640×480, 4 s, real features, full variant; identified fraction
+    / gross): walk 0.645 / 2.24 % → 0.647 / 2.23 %, objects 0.930 / 0.51 % → 0.930 / 0.51 %,
+    occlude 0.811 / 1.29 % → 0.832 / 1.23 %."""
     cross_hline_margin_px: int = 3
     """The H-line must be found in this many columns on each side of the crossing."""
     cross_hline_max_step_px: float = 1.0
@@ -194,6 +214,22 @@ class IdentifyConfig:
     link_weak_reverse: float = 0.4
     """See ``link_weak_shift`` (0: only isolated children count as weak; walk with 0.08, without
     the cut: 0.649 / 3.59 %)."""
+    link_cover: float | None = 0.8
+    """A line that grew or shrank between two frames (a fragment cut by the band, a stripe edge
+    that runs farther down a limb as it turns): where the rows the two lines share cover at least
+    this fraction of the shorter line (times the proximity factor of ``link_min_score``), and the
+    shorter has at least ``link_cover_rows`` rows, the link scores that coverage in both
+    directions instead of the shared fraction of the child alone. None: off. On the simulated
+    walk the unidentified lines on true stripe edges are mostly tracked from an unidentified
+    parent (their chain breaks before a crossing comes); the break was, for a sixth of them, a
+    true parent a third to half the child's length. Measured (``bench/bench_identify.py``,
+    640×480, 4 s, real features, full variant, with ``cross_weak_margin_px`` 2; identified
+    fraction / gross / identified and not gross): walk 0.647 / 2.23 % / 0.632 → 0.687 / 2.39 % /
+    0.670, objects 0.930 / 0.51 % / 0.925 → 0.934 / 0.57 % / 0.929, occlude 0.832 / 1.23 % /
+    0.822 → 0.833 / 1.21 % / 0.823; with 0 rows: walk 0.702 / 2.53 %, occlude 0.834 / 1.75 %;
+    10 rows: walk 0.682 / 2.46 %; 20 rows: walk 0.669 / 2.33 %."""
+    link_cover_rows: int = 14
+    """See ``link_cover``."""
     link_hop_margin: int = 1
     """Backward tracking overrides a forward-tracked α it disagrees with when its chain of frames
     from a crossing is shorter by at least this many frames; chains closer than that leave the
@@ -309,8 +345,9 @@ class IdentifyConfig:
                     fail(f.name, "must be a finite non-negative number")
         if self.lag_frames is not None and (isinstance(self.lag_frames, bool) or not isinstance(self.lag_frames, int)):
             fail("lag_frames", "expected an integer or None")
-        for name in ("link_min_score", "link_ambiguity", "count_min_shared", "outline_min_confidence"):
-            if getattr(self, name) > 1:
+        for name in ("link_min_score", "link_ambiguity", "count_min_shared", "outline_min_confidence",
+                     "link_cover"):
+            if getattr(self, name) is not None and getattr(self, name) > 1:
                 fail(name, "must be at most 1")
         if len(self.method_confidence) != len(METHOD_NAMES):
             fail("method_confidence", f"expected {len(METHOD_NAMES)} factors")
@@ -810,6 +847,7 @@ class _Frame:
         self.spacing_px = self._spacing()
         # State
         self.alpha_intra = np.full(L, np.nan)
+        self.weak_intra = np.zeros(L, bool)          # crossing at a short margin (see config)
         self.contour_intra = np.zeros(L, bool)
         self.alpha_check = None                      # (L, C) α the H-line allows, NaN = none
         self.alpha = np.full(L, np.nan)
@@ -945,7 +983,8 @@ class _Frame:
         return self.alpha[self.line_of_seg].copy(), self.method[self.line_of_seg].astype(np.int8)
 
 
-def _link(prev: _Frame, cur: _Frame, max_shift_px: float, mean_shift: float = 0.5) -> dict | None:
+def _link(prev: _Frame, cur: _Frame, max_shift_px: float, mean_shift: float = 0.5,
+          cover: float | None = None, cover_rows: int = 0) -> dict | None:
     """Pixel-to-pixel matches of the same polarity in the same row between two frames,
     aggregated per (previous line, current line) pair."""
     if prev.n_lines == 0 or cur.n_lines == 0 or not max_shift_px > 0:
@@ -980,7 +1019,15 @@ def _link(prev: _Frame, cur: _Frame, max_shift_px: float, mean_shift: float = 0.
     shift = (dsum / cnt) / max_shift_px                  # mean shift, fraction of the largest
     prox = np.where(shift <= mean_shift, 1.0 - shift * shift, 0.0)
     rank = cnt * prox
-    return dict(a=a, b=b, count=cnt, fwd=cnt / cur.l_n[b] * prox, bwd=cnt / prev.l_n[a] * prox,
+    fwd, bwd = cnt / cur.l_n[b] * prox, cnt / prev.l_n[a] * prox
+    if cover is not None:
+        # A line that grew or shrank between the frames: the shorter one lies along the longer.
+        short = np.minimum(cur.l_n[b], prev.l_n[a])
+        sym = cnt / short * prox
+        use = (sym >= cover) & (short >= cover_rows)
+        fwd = np.where(use, np.maximum(fwd, sym), fwd)
+        bwd = np.where(use, np.maximum(bwd, sym), bwd)
+    return dict(a=a, b=b, count=cnt, fwd=fwd, bwd=bwd,
                 shift_px=dsum / cnt,
                 fwd_ok=_no_split(a, b, rank, cur.l_rmin, cur.l_rmax),
                 bwd_ok=_no_split(b, a, rank, prev.l_rmin, prev.l_rmax))
@@ -1170,7 +1217,8 @@ class Identifier:
         f.neighbours(spacing, cfg)
         prev = self._last
         if prev is not None and prev.index == f.index - 1:
-            f.link = _link(prev, f, cfg.link_max_shift * spacing, cfg.link_mean_shift)
+            f.link = _link(prev, f, cfg.link_max_shift * spacing, cfg.link_mean_shift,
+                           cfg.link_cover, cfg.link_cover_rows)
         f.link_parent = prev.index if prev is not None else None
 
         # H-plane: measure on the strip, check against the sweep, predict if hidden.
@@ -1217,14 +1265,15 @@ class Identifier:
 
     # -- intra-frame ----------------------------------------------------------------------------
     def _intra(self, f: _Frame, *, learn: bool) -> None:
-        alpha, ucol, n_rej, contour, check = _crossings(f, self.rig, self.cfg)
+        alpha, ucol, n_rej, contour, check, weak = _crossings(f, self.rig, self.cfg)
         f.alpha_intra = alpha
+        f.weak_intra = weak
         f.alpha_check = check if self.cfg.hline_check else None
         f.contour_intra = contour
         f.rejected["crossings"] = n_rej
         if not learn:
             return
-        good = np.flatnonzero(np.isfinite(alpha))
+        good = np.flatnonzero(np.isfinite(alpha) & ~weak)
         if len(good) >= 2:
             # Steps from crossings next to each other along the H-line.
             o = good[np.argsort(ucol[good])]
@@ -1248,7 +1297,9 @@ class Identifier:
         W = list(self.window)
         for f in W:
             a, status = self._catalogue_check(f.alpha_intra.copy(), f.l_pol)
-            f.rejected["catalogue"] = int((status < 0).sum())
+            weak = f.weak_intra & np.isfinite(a) & (status != 1)
+            a[weak] = np.nan                         # a weak crossing must snap to a plane
+            f.rejected["catalogue"] = int((status < 0).sum()) + int(weak.sum())
             f.alpha = a
             f.method = np.where(np.isfinite(a), METHOD_INTRA, METHOD_NONE).astype(np.int8)
             f.hops = np.where(np.isfinite(a), 0, _NO_HOPS).astype(np.int32)
@@ -1751,7 +1802,7 @@ def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np
     h = np.asarray(f.hline.row_px, np.float64)
     W = len(h)
     if L == 0 or not np.isfinite(f.beta) or not np.isfinite(h).any():
-        return alpha, ucol, 0, np.zeros(L, bool), None
+        return alpha, ucol, 0, np.zeros(L, bool), None, np.zeros(L, bool)
     # H-line row at each line pixel's column (linear between columns).
     c = f.p_col
     c0 = np.clip(np.floor(c).astype(np.int64), 0, W - 1)
@@ -1765,7 +1816,7 @@ def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np
         ((d[:-1] <= 0) & (d[1:] > 0)) | ((d[:-1] >= 0) & (d[1:] < 0)))
     k = np.flatnonzero(sc)
     if len(k) == 0:
-        return alpha, ucol, 0, np.zeros(L, bool), None
+        return alpha, ucol, 0, np.zeros(L, bool), None, np.zeros(L, bool)
     line = f.p_line[k]
     den = d[k] - d[k + 1]
     tt = np.where(den != 0, d[k] / np.where(den != 0, den, 1), 0.0)
@@ -1775,7 +1826,9 @@ def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np
     ok = np.ones(K, bool)
     # The V-line runs on above and below the crossing.
     m = cfg.cross_vline_margin_px
-    ok &= (f.l_rmin[line] <= vx_row - m) & (f.l_rmax[line] >= vx_row + m)
+    mw = m if cfg.cross_weak_margin_px is None else min(m, cfg.cross_weak_margin_px)
+    strong = (f.l_rmin[line] <= vx_row - m) & (f.l_rmax[line] >= vx_row + m)
+    ok &= (f.l_rmin[line] <= vx_row - mw) & (f.l_rmax[line] >= vx_row + mw)
     # The H-line runs on across the V-line: found, no jumps.
     kh = int(cfg.cross_hline_margin_px)
     uc = np.round(ux).astype(np.int64)
@@ -1825,15 +1878,20 @@ def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np
         a = rig.sx_m / z - ray[:, 0]
     ok &= np.isfinite(a) & (z > 0)
     n_rej = int((~ok).sum())
+    weak = np.zeros(L, bool)
     if ok.any():
-        # Several accepted crossings of one line: keep their median.
-        li, av, uv = line[ok], a[ok], u[ok]
-        o = np.argsort(li)
-        li, av, uv = li[o], av[o], uv[o]
+        # Several accepted crossings of one line: keep the median of the strong ones, or of the
+        # weak ones where there is no strong one.
+        li, av, uv, sv = line[ok], a[ok], u[ok], strong[ok]
+        o = np.lexsort((~sv, li))
+        li, av, uv, sv = li[o], av[o], uv[o], sv[o]
         brk = np.flatnonzero(np.diff(li)) + 1
-        for grp_l, grp_a, grp_u in zip(np.split(li, brk), np.split(av, brk), np.split(uv, brk)):
-            alpha[grp_l[0]] = float(np.median(grp_a))
-            ucol[grp_l[0]] = float(np.median(grp_u))
+        for grp_l, grp_a, grp_u, grp_s in zip(np.split(li, brk), np.split(av, brk),
+                                              np.split(uv, brk), np.split(sv, brk)):
+            use = grp_s if grp_s[0] else np.ones(len(grp_s), bool)
+            alpha[grp_l[0]] = float(np.median(grp_a[use]))
+            ucol[grp_l[0]] = float(np.median(grp_u[use]))
+            weak[grp_l[0]] = not grp_s[0]
     contour &= ~np.isfinite(alpha)
     # What the H-line allows: α of the H-line's depth at the columns beside every crossing
     # (accepted or not), seen from the crossing's ray; one crossing per line (the first).
@@ -1854,7 +1912,7 @@ def _crossings(f: _Frame, rig: Rig, cfg: IdentifyConfig) -> tuple[np.ndarray, np
         check = np.full((L, 2 * kc + 1), np.nan)
         first_of = np.unique(line, return_index=True)[1]
         check[line[first_of]] = ac[first_of]
-    return alpha, ucol, n_rej, contour, check
+    return alpha, ucol, n_rej, contour, check, weak
 
 
 def _line_fit_at_zero(x: np.ndarray, y: np.ndarray, *, fallback: np.ndarray) -> np.ndarray:

@@ -543,3 +543,110 @@ def test_link_weak_shift_is_checked():
         IdentifyConfig(link_weak_shift=-0.1)
     with pytest.raises(InputError, match="IdentifyConfig.cut_tol"):
         IdentifyConfig(cut_tol=float("nan"))
+
+
+# ----------------------------------------------------------------------------------------------
+# Weak crossings (IdentifyConfig.cross_weak_margin_px) and covered links (link_cover)
+# ----------------------------------------------------------------------------------------------
+
+def _end_below_band(vl: VLines, hl: HLine, rows_below: int) -> VLines:
+    """A copy of ``vl`` in which every segment that runs on at least 6 rows above and below the
+    H-line ends ``rows_below`` rows below it (as a line whose end the band just reaches)."""
+    W_ = len(hl.row_px)
+    h = hl.row_px[np.clip(np.round(vl.col_px).astype(int), 0, W_ - 1)]
+    seg = vl.segment_of_pixel
+    keep = np.ones(len(vl.row), bool)
+    for s in range(vl.n_segments):
+        a, b = vl.start[s], vl.start[s + 1]
+        d = vl.row[a:b] - h[a:b]
+        if np.isfinite(d).any() and np.nanmin(d) <= -6 and np.nanmax(d) >= 6:
+            keep[a:b] = ~(d > rows_below)
+    n = np.bincount(seg[keep], minlength=vl.n_segments)
+    alive = n > 0
+    return VLines(row=vl.row[keep], col_px=vl.col_px[keep],
+                  start=np.r_[0, np.cumsum(n[alive])].astype(np.int64),
+                  polarity=np.asarray(vl.polarity)[alive])
+
+
+def test_weak_crossings_identify_lines_that_end_near_the_band_and_teach_nothing(objects):
+    """Exact oracle features whose lines, in every odd frame, end 3 rows below the H-line (fewer
+    than the 5-row margin): without weak crossings few lines of those frames are identified at a
+    crossing (the short ones the cut left alone); with them (2-row margin) the crossings that snap to a catalogue plane identify
+    their lines, every one on its true plane, and the catalogue learns from exactly the same
+    crossings as without them."""
+    feats = _features(objects)
+    cut = [(i, hl, _end_below_band(vl, hl, 3) if i % 2 else vl, sil) for i, hl, vl, sil in feats]
+    runs = {}
+    for weak in (None, 2.0):
+        ident = Identifier(objects.rig, IdentifyConfig(cross_weak_margin_px=weak))
+        res = []
+        for f in cut:
+            res.extend(ident.push(*f))
+        res.extend(ident.flush())
+        runs[weak] = (ident, res)
+    true_a = objects.gt_vplanes()["alpha"]
+    fx = objects.rig.ir_camera.fx_px
+
+    def intra_odd(res):
+        a = np.concatenate([fl.alpha[fl.method == METHOD_INTRA] for fl in res if fl.index % 2])
+        n = sum(int(fl.vlines.length[fl.method == METHOD_INTRA].sum()) for fl in res if fl.index % 2)
+        return a, n
+
+    a_none, n_none = intra_odd(runs[None][1])
+    a_weak, n_weak = intra_odd(runs[2.0][1])
+    assert n_weak >= n_none + 100 and len(a_weak) >= 5    # measured: 44 → 182 pixels, 7 lines
+    err_px = np.min(np.abs(a_weak[:, None] - true_a[None, :]), axis=1) * fx
+    assert np.all(err_px < 0.25)                          # snapped to the true planes
+    count = lambda ident: sorted(pl.count for p in (1, -1) for pl in ident.catalogue.planes[p])
+    assert count(runs[None][0]) == count(runs[2.0][0])
+    m_none, m_weak = (_line_metrics(objects, runs[k][1]) for k in (None, 2.0))
+    assert m_weak["gross_fraction"] <= max(m_none["gross_fraction"], GOAL_GROSS)
+    assert m_weak["identified_fraction"] >= m_none["identified_fraction"]
+
+
+def test_a_grown_line_keeps_its_parent_when_covered():
+    """Link scores (``_link``): a 15-row parent lying along a 45-row child in the next frame
+    (same columns) scores 1/3 (the child's shared fraction) without ``link_cover`` and 1.0 with
+    it; a 10-row parent (under ``link_cover_rows``) keeps 1/3."""
+    from dataclasses import replace
+
+    from irdepth.identify import _Frame, _link
+    rig = default_rig(W, H)
+    sil = np.zeros((H, W), bool)
+    sil[20:200, 20:300] = True
+    hl = HLine(row_px=np.full(W, np.nan))
+
+    def frame(idx, rows):
+        r = np.arange(*rows, dtype=np.int32)
+        vl = VLines(row=r, col_px=np.full(len(r), 100.0), start=np.array([0, len(r)], np.int64),
+                    polarity=np.array([1], np.int8))
+        return _Frame(idx, hl, vl, sil, rig, replace(IdentifyConfig(), bridge_gap_px=12))
+
+    child = frame(1, (50, 95))
+    for n, want in ((15, 1.0), (10, 1.0 / 3.0)):
+        parent = frame(0, (60, 60 + n))
+        off = _link(parent, child, 4.8)
+        on = _link(parent, child, 4.8, cover=0.8, cover_rows=14)
+        assert off["fwd"][0] == pytest.approx(n / 45.0)
+        assert on["fwd"][0] == pytest.approx(want if n >= 14 else n / 45.0)
+        assert on["bwd"][0] == pytest.approx(1.0)
+
+
+def test_covered_links_gain_correct_pixels_on_real_features(objects, objects_real):
+    """Real features of the objects (320×240, 24 frames): ``link_cover`` adds correct
+    (identified, not gross) pixels and no more gross pixels than it adds correct ones.
+    (At 640×480, 4 s, see IdentifyConfig.link_cover: walk 0.632 → 0.670 correct.)"""
+    on = _line_metrics(objects, identify_sequence(objects.rig, objects_real, IdentifyConfig()))
+    off = _line_metrics(objects, identify_sequence(objects.rig, objects_real,
+                                                   IdentifyConfig(link_cover=None)))
+    correct = lambda m: m["n_identified"] * (1.0 - m["gross_fraction"])
+    gross = lambda m: m["n_identified"] * m["gross_fraction"]
+    assert correct(on) >= correct(off)
+    assert gross(on) - gross(off) <= max(correct(on) - correct(off), 0.0)
+
+
+def test_weak_and_cover_options_are_checked():
+    with pytest.raises(InputError, match="IdentifyConfig.link_cover"):
+        IdentifyConfig(link_cover=1.5)
+    with pytest.raises(InputError, match="IdentifyConfig.cross_weak_margin_px"):
+        IdentifyConfig(cross_weak_margin_px=-1.0)
