@@ -39,8 +39,9 @@ from irdepth.output import OutputWriter
 from irdepth.project import project_candidates_to_vis, project_lines_to_vis
 from irdepth.recording import Recording
 from irdepth.silhouette import CLOSE_PX, THRESHOLD as SIL_THRESHOLD
-from irdepth.silhouette import background_model, background_noise_dn, ir_silhouette, stripe_period_px
-from irdepth.vis_silhouette import vis_background, vis_silhouette
+from irdepth.silhouette import (background_model, background_noise_dn, ir_silhouette,
+                                sequence_offset_dn, stripe_period_px)
+from irdepth.vis_silhouette import adapt_to_sequence, vis_background, vis_silhouette
 from irdepth.vlines import EDGE_THRESHOLD, STRENGTH_WINDOW_PX, detect_vlines
 
 
@@ -341,6 +342,17 @@ def _capture_tuning(bg_frames, bg_ir: np.ndarray, config: ReconstructConfig) -> 
                 edge_threshold=EDGE_THRESHOLD * scale, close_px=close, strength_window_px=window)
 
 
+def _adapt_vis(rec: Recording, bg_vis, start: int, stop: int, n_frames: int = 6):
+    """The VIS background model as the sequence shows it (a lossy video, whose codec alters the
+    empty scene, :func:`irdepth.vis_silhouette.adapt_to_sequence`), measured on up to
+    ``n_frames`` VIS frames spread over the range; unchanged for a lossless sequence."""
+    ks = [k for k in range(rec.n_vis) if start <= rec.ir_frame_of_vis(k) < stop]
+    if not ks:
+        return bg_vis
+    pick = sorted(set(ks[int(round(t))] for t in np.linspace(0, len(ks) - 1, min(n_frames, len(ks)))))
+    return adapt_to_sequence(bg_vis, np.stack([rec.vis_frame(k) for k in pick]))
+
+
 def _inside_pattern(vl, period_px: float, max_gap: float = 1.25) -> np.ndarray:
     """Line pixels with another line pixel in the same row within ``max_gap`` stripe periods on
     both sides (default 1.25: one neighbouring edge may be missed): edges inside the stripe
@@ -445,8 +457,15 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         bg_frames = rec.background_ir()
         bg_ir = background_model(bg_frames)
         bg_vis = vis_background(rec.background_vis())
+        if config.adapt:
+            bg_vis = _adapt_vis(rec, bg_vis, start, stop)
         laser_h, laser_h_measured, first = _laser_height(rec, config, start, stop)
         tune = _capture_tuning(bg_frames, bg_ir, config)
+        if config.adapt:  # a lossy ir.mp4 shifts the levels against lossless background frames
+            sample = first[::3] if first else [rec.ir_frame(i) for i in range(start, min(stop, start + 10), 3)]
+            shift = sequence_offset_dn(sample, bg_ir)
+            if shift:
+                bg_ir = bg_ir + np.float32(shift)
         bg_band = _background_band(bg_frames, laser_h)
         del bg_frames
     if icfg.bridge_gap_px is None:  # the gap the band cuts into a V-line

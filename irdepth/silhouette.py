@@ -38,7 +38,8 @@ THRESHOLD = 4.0
 CLOSE_PX = 9
 """Default width of the silhouette's closing along rows (a little more than half a 16 px period)."""
 
-__all__ = ["background_model", "background_noise_dn", "stripe_period_px", "ir_silhouette"]
+__all__ = ["background_model", "background_noise_dn", "sequence_offset_dn", "stripe_period_px",
+           "ir_silhouette"]
 
 
 def background_model(frames) -> np.ndarray:
@@ -106,6 +107,45 @@ def background_noise_dn(frames) -> float:
         mads.append(np.median(np.abs(d - np.median(d))))
         prev = cur
     return float(1.4826 * np.median(mads) / math.sqrt(2.0))
+
+
+def sequence_offset_dn(frames, background, *, clip_dn: float = 8.0, min_offset_dn: float = 0.5
+                       ) -> float:
+    """Level shift of the sequence against its background frames, 8-bit DN.
+
+    A lossy codec (a third party's ``ir.mp4``; the background frames kept as PNGs) moves the
+    levels: MPEG-4 part 2 through OpenCV makes every pixel about 2 DN darker, half the IR
+    silhouette's threshold. Per frame, the mean of frame − background within ±``clip_dn`` of
+    its median (the subject, the laser band and the cast shadow differ by more, or cover too
+    little to move it); the median over the frames.
+
+    Parameters
+    ----------
+    frames : sequence of (H, W) frames of the sequence (uint8, uint16 or float)
+    background : ndarray (H, W), :func:`background_model`
+    clip_dn : float, keyword-only
+        Half-width of the window about the median (default 8 DN).
+    min_offset_dn : float, keyword-only
+        Shifts smaller than this are the estimate's own noise and give 0 (default 0.5 DN): a
+        lossless sequence is left as it is.
+
+    Returns
+    -------
+    float
+        The shift to add to the background, DN; 0 with no frames.
+    """
+    bg = to_float_frame(background, "background")
+    shifts = []
+    for i, f in enumerate(frames):
+        d = (to_float_frame(f, f"frame {i}", bg.shape) - bg).ravel()
+        med = float(np.median(d))
+        v = d[np.abs(d - med) <= float(clip_dn)]
+        if len(v):
+            shifts.append(float(v.mean()))
+    if not shifts:
+        return 0.0
+    off = float(np.median(shifts))
+    return off if abs(off) >= float(min_offset_dn) else 0.0
 
 
 def stripe_period_px(background, *, min_period_px: float = 4.0, min_peak_ratio: float = 20.0

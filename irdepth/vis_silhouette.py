@@ -47,7 +47,7 @@ import numpy as np
 from irdepth.errors import InputError
 from irdepth.project import line_spacing_px
 
-__all__ = ["VisBackground", "vis_background", "vis_silhouette", "ir_support",
+__all__ = ["VisBackground", "vis_background", "adapt_to_sequence", "vis_silhouette", "ir_support",
            "grow_support_rows"]
 
 
@@ -59,6 +59,14 @@ class VisBackground:
     """(H, W, 3) float32, the per-pixel median of the background frames, digital numbers (DN)."""
     noise_dn: float
     """σ of one colour channel's noise in one frame, DN (the same for the whole image)."""
+    n_frames: int = 1
+    """Number of background frames the model was made from."""
+    allowance_dn: np.ndarray | None = None
+    """(H, W) float32 or None: a per-pixel addition to the change threshold, DN, where a lossy
+    codec alters the static scene in the sequence (:func:`adapt_to_sequence`); None: none."""
+    lossy: bool = False
+    """The sequence was found lossily compressed (:func:`adapt_to_sequence`): the colour of a
+    pixel next to the subject may be the subject's, bled across by chroma subsampling."""
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -107,7 +115,105 @@ def vis_background(frames: np.ndarray, *, noise_floor_dn: float = 1.0,
     else:
         sigma = default_noise_dn
     return VisBackground(mean_rgb=np.ascontiguousarray(med, np.float32),
-                         noise_dn=max(float(sigma), noise_floor_dn))
+                         noise_dn=max(float(sigma), noise_floor_dn), n_frames=int(b))
+
+
+def _clipped_mean_rms(d: np.ndarray, clip_dn: float) -> tuple[float, float]:
+    """Mean of ``d`` about its median within ± clip_dn, and the RMS about that mean there."""
+    d = d.ravel()
+    med = float(np.median(d))
+    v = d[np.abs(d - med) <= clip_dn]
+    if len(v) == 0:
+        return med, float("nan")
+    mu = float(v.mean())
+    return mu, float(np.sqrt(np.mean((v - mu) ** 2)))
+
+
+def adapt_to_sequence(model: VisBackground, frames, *, min_offset_dn: float = 0.5,
+                      lossy_ratio: float = 1.25, clip_sigmas: float = 4.0,
+                      edge_px: int = 5, min_edge_dn: float = 16.0,
+                      allowance_factor: float = 2.0, max_allowance_frac: float = 0.25
+                      ) -> VisBackground:
+    """The background model as a lossily compressed sequence shows the empty scene.
+
+    A recording may store its background frames losslessly and its sequence as lossy video
+    (RECORDING.md allows ``vis.mp4``). The codec then shifts the levels (MPEG-4 part 2 through
+    OpenCV: −2 to −3 DN per channel), adds noise, and alters the pixels near the background's
+    own edges in every frame (ringing and chroma subsampling; up to 30 DN at a bookcase's
+    shelves), so the empty scene of the sequence is not the background frames' and plain
+    differencing finds "foreground" along every edge of the room. Measured on a few frames of
+    the sequence, with the subject in them (every statistic is robust to it as long as it
+    covers well under half of the pixels, or of a pixel's frames):
+
+    * the per-channel **offset**: the mean of I − E about its median within ±``clip_sigmas``·σ;
+    * the **noise**: the RMS of I − E − offset there, against what a lossless sequence gives,
+      σ·√(1 + π / (2B)) for a median of B background frames;
+    * the **edge allowance**: per pixel, the median over the frames of ‖I − E − offset‖ minus
+      its median on flat pixels, times ``allowance_factor``, on pixels whose background has a
+      local range (over ``edge_px`` × ``edge_px``, the largest channel's) of at least
+      ``min_edge_dn``, and at most ``max_allowance_frac`` of that range (a subject standing still
+      in front of a flat wall gets none, one in front of an edge at most a quarter of its
+      contrast).
+
+    When the offset is below ``min_offset_dn`` in every channel and the noise within
+    ``lossy_ratio`` times the lossless figure, the sequence is taken as lossless and the model
+    is returned unchanged.
+
+    Parameters
+    ----------
+    model : VisBackground
+        :func:`vis_background` of the background frames.
+    frames : ndarray (N, H, W, 3) or sequence of (H, W, 3), RGB
+        A few frames of the sequence (N ≥ 1; 3 or more for the edge allowance; spread over the
+        capture, so that a moving subject leaves each pixel free in most of them).
+    min_offset_dn, lossy_ratio : float, keyword-only
+        The test for a lossless sequence (defaults 0.5 DN, 1.25).
+    clip_sigmas : float, keyword-only
+        Half-width of the window about the median, in σ (at least 1.5 DN), default 4.
+    edge_px, min_edge_dn, allowance_factor, max_allowance_frac : keyword-only
+        The edge allowance, defaults 5 px, 16 DN, 2, 0.25.
+
+    Returns
+    -------
+    VisBackground
+        ``mean_rgb`` + offset, ``noise_dn`` scaled by the measured over the lossless noise (never
+        down), ``allowance_dn`` (H, W) float32 (None with fewer than 3 frames), ``lossy`` True.
+
+    Raises
+    ------
+    InputError
+        Frames of a shape other than the model's.
+    """
+    f = np.asarray(frames if isinstance(frames, np.ndarray) else list(frames))
+    if f.ndim == 3:
+        f = f[None]
+    if f.ndim != 4 or f.shape[1:] != model.shape + (3,) or f.shape[0] < 1:
+        raise InputError(f"adapt_to_sequence: frames of shape {f.shape} do not match the background "
+                         f"model's (N, {model.shape[0]}, {model.shape[1]}, 3)")
+    E = model.mean_rgb
+    D = f.astype(np.float32) - E[None]
+    clip = clip_sigmas * max(model.noise_dn, 1.5)
+    stats = [_clipped_mean_rms(D[..., c], clip) for c in range(3)]
+    offset = np.array([s[0] for s in stats], np.float32)
+    rms = float(np.nanmean([s[1] for s in stats]))
+    expected = model.noise_dn * math.sqrt(1.0 + (math.pi / (2.0 * model.n_frames) if model.n_frames > 1 else 1.0))
+    if np.all(np.abs(offset) < float(min_offset_dn)) and not rms > float(lossy_ratio) * expected:
+        return model
+    sigma = model.noise_dn * max(1.0, rms / expected) if math.isfinite(rms) else model.noise_dn
+    Ea = np.ascontiguousarray(E + offset[None, None, :], np.float32)
+    allowance = None
+    if f.shape[0] >= 3:
+        M = np.median(np.linalg.norm(D - offset[None, None, None, :], axis=3), axis=0)
+        k = np.ones((int(edge_px), int(edge_px)), np.uint8)
+        R = (cv2.dilate(E, k) - cv2.erode(E, k)).max(axis=2)
+        flat = R < float(min_edge_dn)
+        m_flat = float(np.median(M[flat])) if flat.any() else 0.0
+        allowance = float(allowance_factor) * np.maximum(M - m_flat, 0.0)
+        allowance = np.minimum(allowance, float(max_allowance_frac) * R)
+        allowance[flat] = 0.0
+        allowance = np.ascontiguousarray(allowance, np.float32)
+    return VisBackground(mean_rgb=Ea, noise_dn=float(sigma), n_frames=model.n_frames,
+                         allowance_dn=allowance, lossy=True)
 
 
 def ir_support(sparse_depth_m: np.ndarray, *, gap_px: float, margin_px: float,
@@ -227,19 +333,25 @@ def grow_support_rows(band: np.ndarray, rgb: np.ndarray, *, max_px: float, abs_t
 
 
 @numba.njit(cache=True, nogil=True)
-def _photometric_kernel(img, bg, thr2, a_min, a_max, cd_abs, cd_rel):
-    """Per pixel: changed (‖I − E‖² > thr2) and shadow-like (brightness distortion
-    a = I·E / E·E in [a_min, a_max], chromaticity distortion ‖I − a·E‖ ≤ cd_abs + cd_rel·a‖E‖),
-    two (H, W) uint8 masks."""
+def _photometric_kernel(img, bg, thr2, a_min, a_max, cd_abs, cd_rel, allow):
+    """Per pixel: changed (‖I − E‖² > thr2, or (√thr2 + allow)² where ``allow`` (H, W) is not
+    empty) and shadow-like (brightness distortion a = I·E / E·E in [a_min, a_max],
+    chromaticity distortion ‖I − a·E‖ ≤ cd_abs (+ allow) + cd_rel·a‖E‖), two (H, W) uint8 masks."""
     h, w = img.shape[0], img.shape[1]
     changed = np.zeros((h, w), np.uint8)
     shadow = np.zeros((h, w), np.uint8)
+    has_allow = allow.shape[0] == h and allow.shape[1] == w
+    thr = np.sqrt(thr2)
     for i in range(h):
         for j in range(w):
             r, g, b = img[i, j, 0], img[i, j, 1], img[i, j, 2]
             er, eg, eb = bg[i, j, 0], bg[i, j, 1], bg[i, j, 2]
             d2 = (r - er) ** 2 + (g - eg) ** 2 + (b - eb) ** 2
-            if d2 <= thr2:
+            al = allow[i, j] if has_allow else 0.0
+            if has_allow and al > 0.0:
+                if d2 <= (thr + al) ** 2:
+                    continue
+            elif d2 <= thr2:
                 continue
             changed[i, j] = 1
             ee = max(er * er + eg * eg + eb * eb, 1.0)
@@ -247,7 +359,7 @@ def _photometric_kernel(img, bg, thr2, a_min, a_max, cd_abs, cd_rel):
             if a < a_min or a > a_max:
                 continue
             cd2 = (r - a * er) ** 2 + (g - a * eg) ** 2 + (b - a * eb) ** 2
-            lim = cd_abs + cd_rel * a * np.sqrt(ee)
+            lim = cd_abs + al + cd_rel * a * np.sqrt(ee)
             if cd2 <= lim * lim:
                 shadow[i, j] = 1
     return changed, shadow
@@ -270,6 +382,21 @@ def _vertical_evidence(sparse_depth_m, min_rows: int, row_step_px: float = 1.0) 
     if min_rows > 1:
         has = cv2.morphologyEx(has, cv2.MORPH_OPEN, np.ones((int(min_rows), 1), np.uint8))
     return has.astype(bool)
+
+
+_LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+
+
+def _trim_bleed(changed: np.ndarray, I: np.ndarray, E: np.ndarray, px: int, thr_dn: float,
+                allowance: np.ndarray | None) -> np.ndarray:
+    """``changed`` without the pixels of its border ring (``px`` wide) whose luma is the
+    background's (within ``thr_dn`` + allowance): colour bled across by chroma subsampling."""
+    inner = cv2.erode(changed.view(np.uint8), np.ones((2 * px + 1, 2 * px + 1), np.uint8)).astype(bool)
+    ring = changed & ~inner
+    if not ring.any():
+        return changed
+    dy = np.abs((I - E) @ _LUMA)
+    return changed & ~(ring & (dy <= thr_dn))
 
 
 def _remove_small(mask: np.ndarray, min_px: int) -> np.ndarray:
@@ -332,6 +459,7 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
                    grow_min_ratio: float = 0.5,
                    grow_max_dist_dn: float = 20.0,
                    max_hole_frac: float = 2e-4,
+                   bleed_px: int = 2, bleed_sigmas: float = 3.0, bleed_min_dn: float = 3.0,
                    evidence_min_rows: int = 3,
                    extra_min_rows: int = 8, evidence_row_step_px: float = 1.0,
                    return_details: bool = False):
@@ -399,6 +527,13 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
     max_hole_frac : float, default 2e-4
         Enclosed holes smaller than this fraction of the image are filled; larger holes are
         filled only when projected depth lies inside them.
+    bleed_px, bleed_sigmas, bleed_min_dn : default 2, 3.0, 3.0
+        Only for a lossy sequence (``model.lossy``): changed pixels within ``bleed_px`` of the
+        changed region's border whose luma Y = 0.299 R + 0.587 G + 0.114 B differs from the
+        background's by at most max(bleed_sigmas · σ, bleed_min_dn) (+ the model's allowance)
+        are dropped: the codec stores colour at half resolution, so the subject's colour bleeds
+        a pixel or two onto the wall while the luma, at full resolution, stays the wall's. On
+        the simulated objects scene as MPEG-4 part 2: a rim of 3.6 % of the subject's area.
     evidence_min_rows : int, default 3
         Only samples in vertical runs at least this long (the V-lines) count as IR evidence;
         an H-line crossing the background, one or two pixels high, does not.
@@ -446,12 +581,17 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
 
     # Differencing, and the brightness / chromaticity distortion of every changed pixel
     thr = max(diff_sigmas * sigma, diff_min_dn)
+    allow = model.allowance_dn if model.allowance_dn is not None else np.zeros((0, 0), np.float32)
     changed, cand = _photometric_kernel(I, E, thr * thr, float(shadow_min_brightness),
                                         float(shadow_max_brightness),
-                                        chroma_sigmas * sigma * np.sqrt(3.0), float(chroma_tol))
+                                        chroma_sigmas * sigma * np.sqrt(3.0), float(chroma_tol),
+                                        np.ascontiguousarray(allow, np.float32))
     if k_med > 1:
         changed = cv2.medianBlur(changed, k_med)
     changed = changed.astype(bool)
+    if model.lossy and int(bleed_px) > 0:
+        changed = _trim_bleed(changed, I, E, int(bleed_px),
+                              max(bleed_sigmas * sigma, bleed_min_dn), model.allowance_dn)
 
     details: dict = {"changed": changed}
     mask = changed
