@@ -606,23 +606,25 @@ class PlaneCatalogue:
         top = np.flatnonzero(cnt == cnt.max())
         i0 = int(top[len(top) // 2])
         coef = np.array([c[i0], -period, 0.0])   # α falls as k rises: k counts to the right
-        ks = np.arange(-200, 201)
+        ks_all = np.arange(-200, 201)
         used = np.zeros(len(c), bool)
-        for radius in (3, 6, 12, 24, 400):
+
+        def index_of(coef):
+            # k of each cluster: the nearest lattice plane where α still falls with k (a
+            # quadratic turns back beyond its vertex; planes there would alias the real ones)
+            ks = ks_all[coef[1] + 2.0 * coef[2] * ks_all < 0]
             grid = coef[0] + coef[1] * ks + coef[2] * ks * ks
-            k = ks[np.argmin(np.abs(c[:, None] - grid[None, :]), axis=1)]
+            return ks[np.argmin(np.abs(c[:, None] - grid[None, :]), axis=1)]
+
+        for radius in (3, 6, 12, 24, 400):
+            k = index_of(coef)
             pred = coef[0] + coef[1] * k + coef[2] * k * k
             res = np.abs(c - pred)
             used = (np.abs(k - k[i0]) <= radius) & (res <= 0.35 * period)
             if used.sum() < 3:
                 return None
-            deg = 2 if np.ptp(k[used]) >= 6 and used.sum() >= 5 else 1
-            A = np.vander(k[used].astype(np.float64), deg + 1, increasing=True)
-            sol, *_ = np.linalg.lstsq(A * w[used, None], c[used] * w[used], rcond=None)
-            coef = np.zeros(3)
-            coef[:deg + 1] = sol
-        grid = coef[0] + coef[1] * ks + coef[2] * ks * ks
-        k = ks[np.argmin(np.abs(c[:, None] - grid[None, :]), axis=1)]
+            coef = self._lattice_coef(k[used], c[used], w[used], step)
+        k = index_of(coef)
         res = np.abs(c - (coef[0] + coef[1] * k + coef[2] * k * k))
         inl = res <= self.lattice_tol * step
         if inl.sum() < 4 or np.ptp(k[inl]) < 3 or len(np.unique(k[inl])) < 4:
@@ -633,6 +635,35 @@ class PlaneCatalogue:
         return _Lattice(coef=(float(coef[0]), float(coef[1]), float(coef[2])),
                         k_lo=int(k[inl].min()), k_hi=int(k[inl].max()), rms=rms,
                         n_planes=int(inl.sum()))
+
+    def _lattice_coef(self, k: np.ndarray, c: np.ndarray, w: np.ndarray, step: float) -> np.ndarray:
+        """Weighted least-squares a + b·k (+ c·k²) through clusters at indices k with α c.
+
+        The quadratic term (a screen that is not parallel to the image plane) is used only over
+        at least 6 indices and where the straight line leaves more than max(1, K/5) of the K
+        clusters further than ``lattice_tol`` steps: equally spaced stripes give a straight
+        lattice, and a free quadratic fitted to a few noisy or spurious clusters (crossings at
+        contours) bent the extrapolated planes by up to a step a few indices away (a distorted
+        640×480 objects capture: identified 0.670 → 0.932 with this rule).
+
+        Returns
+        -------
+        ndarray (3,) float64
+            (a, b, c), c = 0 for a straight lattice.
+        """
+        kf = k.astype(np.float64)
+        out = np.zeros(3)
+        for deg in (1, 2):
+            if deg == 2 and not (np.ptp(k) >= 6 and len(k) >= 5):
+                break
+            A = np.vander(kf, deg + 1, increasing=True)
+            sol, *_ = np.linalg.lstsq(A * w[:, None], c * w, rcond=None)
+            out = np.zeros(3)
+            out[:deg + 1] = sol
+            res = np.abs(c - A @ sol)
+            if np.sum(res > self.lattice_tol * step) <= max(1, len(k) // 5):
+                break  # the straight lattice fits all but a few (spurious) clusters
+        return out
 
     def _trusted_of(self, p: int) -> np.ndarray:
         lat = self.lattice[p]
