@@ -911,7 +911,9 @@ class _Frame:
         return line.astype(np.int64)
 
     def _spacing(self) -> float:
-        """Median column distance between neighbouring lines of one polarity in one row."""
+        """Median column distance between neighbouring lines of one polarity in one row (also
+        sets ``spacing_vx``, the median of the same gaps in vx/vz: the lens undone)."""
+        self.spacing_vx = float("nan")
         if len(self.p_row) < 4:
             return float("nan")
         pol = self.l_pol[self.p_line].astype(np.int64)
@@ -919,12 +921,17 @@ class _Frame:
         same = ((pol[o][1:] == pol[o][:-1]) & (self.p_row[o][1:] == self.p_row[o][:-1])
                 & (self.p_label[o][1:] == self.p_label[o][:-1]))
         d = np.diff(self.p_col[o])[same]
-        d = d[d > 1.0]
+        dvx = np.diff(self.p_vx[o])[same]        # the same gaps in ray units (lens undone)
+        keep = d > 1.0
+        d, dvx = d[keep], dvx[keep]
         if len(d) < 10:
             return float("nan")
         med = np.median(d)
-        d = d[d < 1.5 * med]  # gaps of missing lines would bias it up
-        return float(np.median(d)) if len(d) else float(med)
+        keep = d < 1.5 * med  # gaps of missing lines would bias it up
+        if not keep.any():
+            keep[:] = True
+        self.spacing_vx = float(np.median(dvx[keep]))
+        return float(np.median(d[keep]))
 
     def neighbours(self, spacing: float, cfg: IdentifyConfig) -> None:
         """Row neighbours: for each line the line most often next to it on the left and the
@@ -1107,6 +1114,7 @@ class Identifier:
                                         lattice_tol=config.cat_lattice_tol,
                                         extend=config.cat_extend) if config.catalogue else None
         self._spacings: deque[float] = deque(maxlen=31)
+        self._spacings_vx: deque[float] = deque(maxlen=31)
         self._learnt = 0                       # bumps whenever the step estimates may change
         self._steps_cache: tuple | None = None
         self._pair_steps: dict[int, deque] = {1: deque(maxlen=400), -1: deque(maxlen=400)}
@@ -1119,16 +1127,17 @@ class Identifier:
         return float(np.median(v)) if v else float("nan")
 
     def step_guess(self) -> float:
-        """A rough α step for tolerances: the learnt one, or half the image spacing over fx
-        (exact on surfaces facing the camera)."""
+        """A rough α step for tolerances: the learnt one, or half the line spacing in ray units
+        vx/vz (exact on surfaces facing the camera; the spacing in pixels over fx would be off by
+        the lens distortion's local scale)."""
         st = self.steps()
         if st is not None:
             return min(st.values())
         for p in (1, -1):
             if self._pair_steps[p]:
                 return float(np.median(self._pair_steps[p]))
-        sp = self.spacing_px
-        return 0.5 * sp / self.rig.ir_camera.fx_px if np.isfinite(sp) else float("nan")
+        v = [s for s in self._spacings_vx if np.isfinite(s)]
+        return 0.5 * float(np.median(v)) if v else float("nan")
 
     def steps(self) -> dict[int, float] | None:
         """α step from an edge of each polarity to the next edge on its right; None until
@@ -1203,6 +1212,7 @@ class Identifier:
         sil = self._check(index, hline, vlines, silhouette)
         f = _Frame(int(index), hline, vlines, sil, self.rig, cfg)
         self._spacings.append(f.spacing_px)
+        self._spacings_vx.append(f.spacing_vx)
         spacing = self.spacing_px
         if not np.isfinite(spacing):
             spacing = 2.0 * max(cfg.bridge_gap_px, 8)  # no lines seen yet: any scale will do

@@ -8,6 +8,8 @@
   and one spurious cluster 0.12 step off its plane), must stay on the true stripe planes. A
   free quadratic bent the lattice by up to 0.95 step there; the planes it then trusted refused
   right identifications and the capture lost a quarter of its identified line pixels.
+* The identifier's first guess of the plane step (before crossings teach it) is half the line
+  spacing in ray units, not in pixels over fx, which a barrel lens shrinks.
 """
 from __future__ import annotations
 
@@ -17,12 +19,13 @@ import numpy as np
 import pytest
 
 from irdepth.evaluate import evaluate_sequence, match_row_points, true_vedges
-from irdepth.identify import PlaneCatalogue
+from irdepth.identify import IdentifyConfig, Identifier, PlaneCatalogue
 from irdepth.output import OutputWriter, ReconstructionReader
 from irdepth.pipeline import ReconstructConfig, reconstruct
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
 from irdepth.sim.simulate import simulate
+from irdepth.types import HLine, VLines
 
 DISTORTION = (-0.25, 0.08, 0.001, -0.001, 0.0)
 
@@ -108,3 +111,38 @@ def test_the_lattice_of_two_distant_groups_of_crossings_stays_on_the_stripe_plan
     assert np.max(np.abs(k - np.round(k))) * 2.0 <= 0.1
     # Both groups are covered (the gap between them too).
     assert t.min() <= -0.09 and t.max() >= 0.37
+
+
+def _wall_lines(rig, depth_m: float = 2.5) -> VLines:
+    """The stripe edges on a fronto-parallel wall at ``depth_m`` as the (distorted) IR camera
+    images them: every plane x = Sx − α·z (period 16/580 per polarity, step half of it)."""
+    H, W = rig.ir_camera.shape
+    period = 16.0 / 580.0
+    rows, cols, start, pol = [], [], [0], []
+    y = np.linspace(-0.6, 0.6, 400) * depth_m
+    for k in range(-60, 61):
+        for p, off in ((1, 0.0), (-1, 0.5 * period)):
+            a = 0.01 + k * period + off
+            pts = np.stack([rig.sx_m - a * depth_m + 0 * y, y, np.full_like(y, depth_m)], 1)
+            uv = rig.ir_camera.project(pts)
+            ok = (uv[:, 0] >= 0) & (uv[:, 0] <= W - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= H - 1)
+            if ok.sum() < 20:
+                continue
+            r = np.arange(int(np.ceil(uv[ok, 1].min())), int(np.floor(uv[ok, 1].max())) + 1)
+            order = np.argsort(uv[ok, 1])
+            c = np.interp(r, uv[ok, 1][order], uv[ok, 0][order])
+            rows.append(r); cols.append(c); start.append(start[-1] + len(r)); pol.append(p)
+    return VLines(row=np.concatenate(rows).astype(np.int32), col_px=np.concatenate(cols),
+                  start=np.array(start, np.int64), polarity=np.array(pol, np.int8))
+
+
+@pytest.mark.parametrize("dist", [(0.0,) * 5, DISTORTION])
+def test_the_first_step_guess_is_the_true_step_through_the_lens(dist):
+    rig = default_rig(320, 240)
+    rig = rig.replace(ir_camera=dataclasses.replace(rig.ir_camera, distortion=dist))
+    ident = Identifier(rig, IdentifyConfig(bridge_gap_px=9))
+    H, W = rig.ir_camera.shape
+    ident.push(0, HLine(row_px=np.full(W, np.nan)), _wall_lines(rig), np.ones((H, W), bool))
+    # Half the same-polarity spacing in ray units: 8/580 on a wall facing the camera. In pixels
+    # over fx the distorted wall gave 0.92 of it (the barrel lens shrinks the spacing).
+    assert ident.step_guess() == pytest.approx(8.0 / 580.0, rel=0.01)
