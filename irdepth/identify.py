@@ -643,23 +643,25 @@ class PlaneCatalogue:
         top = np.flatnonzero(cnt == cnt.max())
         i0 = int(top[len(top) // 2])
         coef = np.array([c[i0], -period, 0.0])   # α falls as k rises: k counts to the right
-        ks = np.arange(-200, 201)
+        ks_all = np.arange(-200, 201)
         used = np.zeros(len(c), bool)
-        for radius in (3, 6, 12, 24, 400):
+
+        def index_of(coef):
+            # k of each cluster: the nearest lattice plane where α still falls with k (a
+            # quadratic turns back beyond its vertex; planes there would alias the real ones)
+            ks = ks_all[coef[1] + 2.0 * coef[2] * ks_all < 0]
             grid = coef[0] + coef[1] * ks + coef[2] * ks * ks
-            k = ks[np.argmin(np.abs(c[:, None] - grid[None, :]), axis=1)]
+            return ks[np.argmin(np.abs(c[:, None] - grid[None, :]), axis=1)]
+
+        for radius in (3, 6, 12, 24, 400):
+            k = index_of(coef)
             pred = coef[0] + coef[1] * k + coef[2] * k * k
             res = np.abs(c - pred)
             used = (np.abs(k - k[i0]) <= radius) & (res <= 0.35 * period)
             if used.sum() < 3:
                 return None
-            deg = 2 if np.ptp(k[used]) >= 6 and used.sum() >= 5 else 1
-            A = np.vander(k[used].astype(np.float64), deg + 1, increasing=True)
-            sol, *_ = np.linalg.lstsq(A * w[used, None], c[used] * w[used], rcond=None)
-            coef = np.zeros(3)
-            coef[:deg + 1] = sol
-        grid = coef[0] + coef[1] * ks + coef[2] * ks * ks
-        k = ks[np.argmin(np.abs(c[:, None] - grid[None, :]), axis=1)]
+            coef = self._lattice_coef(k[used], c[used], w[used], step)
+        k = index_of(coef)
         res = np.abs(c - (coef[0] + coef[1] * k + coef[2] * k * k))
         inl = res <= self.lattice_tol * step
         if inl.sum() < 4 or np.ptp(k[inl]) < 3 or len(np.unique(k[inl])) < 4:
@@ -670,6 +672,35 @@ class PlaneCatalogue:
         return _Lattice(coef=(float(coef[0]), float(coef[1]), float(coef[2])),
                         k_lo=int(k[inl].min()), k_hi=int(k[inl].max()), rms=rms,
                         n_planes=int(inl.sum()))
+
+    def _lattice_coef(self, k: np.ndarray, c: np.ndarray, w: np.ndarray, step: float) -> np.ndarray:
+        """Weighted least-squares a + b·k (+ c·k²) through clusters at indices k with α c.
+
+        The quadratic term (a screen that is not parallel to the image plane) is used only over
+        at least 6 indices and where the straight line leaves more than max(1, K/5) of the K
+        clusters further than ``lattice_tol`` steps: equally spaced stripes give a straight
+        lattice, and a free quadratic fitted to a few noisy or spurious clusters (crossings at
+        contours) bent the extrapolated planes by up to a step a few indices away (a distorted
+        640×480 objects capture: identified 0.670 → 0.932 with this rule).
+
+        Returns
+        -------
+        ndarray (3,) float64
+            (a, b, c), c = 0 for a straight lattice.
+        """
+        kf = k.astype(np.float64)
+        out = np.zeros(3)
+        for deg in (1, 2):
+            if deg == 2 and not (np.ptp(k) >= 6 and len(k) >= 5):
+                break
+            A = np.vander(kf, deg + 1, increasing=True)
+            sol, *_ = np.linalg.lstsq(A * w[:, None], c * w, rcond=None)
+            out = np.zeros(3)
+            out[:deg + 1] = sol
+            res = np.abs(c - A @ sol)
+            if np.sum(res > self.lattice_tol * step) <= max(1, len(k) // 5):
+                break  # the straight lattice fits all but a few (spurious) clusters
+        return out
 
     def _trusted_of(self, p: int) -> np.ndarray:
         lat = self.lattice[p]
@@ -918,7 +949,9 @@ class _Frame:
         return line.astype(np.int64)
 
     def _spacing(self) -> float:
-        """Median column distance between neighbouring lines of one polarity in one row."""
+        """Median column distance between neighbouring lines of one polarity in one row (also
+        sets ``spacing_vx``, the median of the same gaps in vx/vz: the lens undone)."""
+        self.spacing_vx = float("nan")
         if len(self.p_row) < 4:
             return float("nan")
         pol = self.l_pol[self.p_line].astype(np.int64)
@@ -926,12 +959,17 @@ class _Frame:
         same = ((pol[o][1:] == pol[o][:-1]) & (self.p_row[o][1:] == self.p_row[o][:-1])
                 & (self.p_label[o][1:] == self.p_label[o][:-1]))
         d = np.diff(self.p_col[o])[same]
-        d = d[d > 1.0]
+        dvx = np.diff(self.p_vx[o])[same]        # the same gaps in ray units (lens undone)
+        keep = d > 1.0
+        d, dvx = d[keep], dvx[keep]
         if len(d) < 10:
             return float("nan")
         med = np.median(d)
-        d = d[d < 1.5 * med]  # gaps of missing lines would bias it up
-        return float(np.median(d)) if len(d) else float(med)
+        keep = d < 1.5 * med  # gaps of missing lines would bias it up
+        if not keep.any():
+            keep[:] = True
+        self.spacing_vx = float(np.median(dvx[keep]))
+        return float(np.median(d[keep]))
 
     def neighbours(self, spacing: float, cfg: IdentifyConfig) -> None:
         """Row neighbours: for each line the line most often next to it on the left and the
@@ -1123,6 +1161,7 @@ class Identifier:
                                         lattice_tol=config.cat_lattice_tol,
                                         extend=config.cat_extend) if config.catalogue else None
         self._spacings: deque[float] = deque(maxlen=31)
+        self._spacings_vx: deque[float] = deque(maxlen=31)
         self._learnt = 0                       # bumps whenever the step estimates may change
         self._steps_cache: tuple | None = None
         self._pair_steps: dict[int, deque] = {1: deque(maxlen=400), -1: deque(maxlen=400)}
@@ -1135,16 +1174,17 @@ class Identifier:
         return float(np.median(v)) if v else float("nan")
 
     def step_guess(self) -> float:
-        """A rough α step for tolerances: the learnt one, or half the image spacing over fx
-        (exact on surfaces facing the camera)."""
+        """A rough α step for tolerances: the learnt one, or half the line spacing in ray units
+        vx/vz (exact on surfaces facing the camera; the spacing in pixels over fx would be off by
+        the lens distortion's local scale)."""
         st = self.steps()
         if st is not None:
             return min(st.values())
         for p in (1, -1):
             if self._pair_steps[p]:
                 return float(np.median(self._pair_steps[p]))
-        sp = self.spacing_px
-        return 0.5 * sp / self.rig.ir_camera.fx_px if np.isfinite(sp) else float("nan")
+        v = [s for s in self._spacings_vx if np.isfinite(s)]
+        return 0.5 * float(np.median(v)) if v else float("nan")
 
     def steps(self) -> dict[int, float] | None:
         """α step from an edge of each polarity to the next edge on its right; None until
@@ -1219,6 +1259,7 @@ class Identifier:
         sil = self._check(index, hline, vlines, silhouette)
         f = _Frame(int(index), hline, vlines, sil, self.rig, cfg)
         self._spacings.append(f.spacing_px)
+        self._spacings_vx.append(f.spacing_vx)
         spacing = self.spacing_px
         if not np.isfinite(spacing):
             spacing = 2.0 * max(cfg.bridge_gap_px, 8)  # no lines seen yet: any scale will do
