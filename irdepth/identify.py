@@ -73,6 +73,7 @@ from collections import deque
 from dataclasses import dataclass, field, fields
 
 import cv2
+import numba
 import numpy as np
 
 from irdepth.errors import InputError
@@ -725,6 +726,9 @@ class PlaneCatalogue:
         pol = np.asarray(polarity)
         status = np.zeros(len(a), np.int8)
         tol = self.snap_frac * step
+        if _FAST and len(a):  # the same, compiled (_snap_kernel)
+            return _snap_kernel(a, pol.astype(np.int64), self.trusted(1), self.trusted(-1),
+                                float(tol), float(period))
         for p in (1, -1):
             sel = np.flatnonzero((pol == p) & np.isfinite(a))
             if len(sel) == 0:
@@ -1057,6 +1061,8 @@ def _no_split(parent: np.ndarray, child: np.ndarray, score: np.ndarray, rmin: np
     if len(parent) < 2:
         return ok
     o = np.lexsort((-score, parent))
+    if _FAST:  # the same, compiled (_no_split_kernel)
+        return _no_split_kernel(o, parent, child, rmin, rmax, int(max_overlap))
     ps = parent[o]
     brk = np.flatnonzero(np.diff(ps)) + 1
     for grp in np.split(o, brk):
@@ -1428,6 +1434,15 @@ class Identifier:
         o = idf[np.argsort(f.alpha[idf])]
         a = f.alpha[o]
         drop = np.zeros(f.n_lines, bool)
+        if _FAST:  # the same, compiled (_unique_kernel)
+            _unique_kernel(o, a, float(0.3 * g), f.l_pol, f.l_label, f.l_rmin, f.l_rmax, f.l_col,
+                           float(near_px), f.method, f.hops, f.l_n, METHOD_INTRA, drop)
+            if drop.any():
+                f.alpha[drop] = np.nan
+                f.method[drop] = METHOD_NONE
+                f.hops[drop] = _NO_HOPS
+                f.rejected["duplicates"] = int(drop.sum())
+            return
         # Every pair of lines whose α agree (sorted by α, so they are close in the order; all of
         # them, not the nearest few in the order: lines that inherited one α tie, and which of
         # them are nearest in the order would depend on their numbering, i.e. on the side).
@@ -1473,6 +1488,24 @@ class Identifier:
         score = link["fwd"] if forward else link["bwd"]
         valid = link["fwd_ok"] if forward else link["bwd_ok"]
         if len(p_idx) == 0 or p_idx.max() >= len(parent_alpha):
+            return
+        if _FAST:  # the same, compiled (_propagate_kernel)
+            g = self.step_guess()
+            use_weak = cfg.link_weak_shift is not None
+            weak = self._weak_link(link, child, c_idx, forward) if use_weak else np.zeros(0, bool)
+            use_check = bool(cfg.hline_check and child.alpha_check is not None and np.isfinite(g))
+            n_bad, n_clash, arbitrated = _propagate_kernel(
+                p_idx, c_idx, score, valid, link["count"], parent_alpha, parent_hops, child.alpha,
+                child.method, child.hops, child.blocked, weak, use_weak, int(cfg.link_min_overlap),
+                float(0.3 * g if np.isfinite(g) else 0.0), float(cfg.link_min_score),
+                float(cfg.link_ambiguity), use_check,
+                child.alpha_check if use_check else np.zeros((0, 0)),
+                float(cfg.hline_check_tol * g) if use_check else 0.0, bool(forward), int(method),
+                METHOD_INTRA, METHOD_NONE, int(cfg.link_hop_margin), _NO_HOPS)
+            if n_bad:
+                child.rejected["hline"] = child.rejected.get("hline", 0) + int(n_bad)
+            if arbitrated:
+                child.rejected["conflicts"] = child.rejected.get("conflicts", 0) + int(n_clash)
             return
         pa = parent_alpha[p_idx]
         ok = (np.isfinite(pa) & valid & (link["count"] >= cfg.link_min_overlap)
@@ -1583,6 +1616,28 @@ class Identifier:
         sx = self.rig.sx_m
         cat = self.catalogue
         n_refused = 0
+        if _FAST:  # the same, compiled (_count_kernel)
+            g = self.step_guess()
+            use_check = bool(cfg.hline_check and f.alpha_check is not None and np.isfinite(g))
+            chk = f.alpha_check if use_check else np.zeros((0, 0))
+            empty = np.zeros(0)
+            alpha = np.array(f.alpha, np.float64)
+            method = np.array(f.method, np.int8)
+            hops = np.array(f.hops, np.int32)
+            n_refused = _count_kernel(
+                alpha, method, hops, pol, f.l_n, left, right, lp, rp, pr["gap"], pr["gap_sd"],
+                pr["vx_left"], pr["vx_right"], float(st[1]), float(st[-1]), float(s_min),
+                float(st[1] + st[-1]), float(spacing), float(sx), cat is not None,
+                cat.trusted(1) if cat is not None else empty,
+                cat.trusted(-1) if cat is not None else empty,
+                float(cat.snap_frac * s_min) if cat is not None else 0.0, use_check, chk,
+                float(cfg.hline_check_tol * g) if use_check else 0.0, int(cfg.count_max_iter),
+                float(cfg.count_consistency), bool(cfg.count_extrapolate),
+                float(cfg.count_length_ratio), float(cfg.count_parallel),
+                float(cfg.count_spacing_tol), float(cfg.count_continuity), METHOD_COUNTING, _NO_HOPS)
+            f.alpha, f.method, f.hops = alpha, method, hops
+            f.rejected["counting"] = int(n_refused)
+            return
         A_ok = left >= 0
         B_ok = right >= 0
         Ai = np.where(A_ok, left, 0)
@@ -1964,3 +2019,428 @@ def identify_sequence(rig: Rig, frames, config: IdentifyConfig = IdentifyConfig(
         out.extend(ident.push(index, hl, vl, sil))
     out.extend(ident.flush())
     return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Compiled kernels (the window is re-solved on every push: these are the inner loops)
+# ----------------------------------------------------------------------------------------------
+#
+# Each kernel does, line by line, exactly what the NumPy code it replaces does array by array,
+# in the same floating-point operations and order, so that the results are identical bit for
+# bit (tests/test_identify_fast.py runs both on a simulated capture and compares every output).
+# The NumPy code stays the reference: with ``_FAST = False`` it runs instead.
+
+_FAST = True
+"""Use the compiled kernels (False: the NumPy reference code, for the tests)."""
+
+
+@numba.njit(cache=True, nogil=True)
+def _search_left(c, x):
+    """np.searchsorted(c, x) (side left) for a sorted float array and a finite x."""
+    lo, hi = 0, len(c)
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if c[mid] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, nogil=True)
+def _search_right(c, x):
+    """np.searchsorted(c, x, side="right") for a sorted float array and a finite x."""
+    lo, hi = 0, len(c)
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if c[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _next_plane1(c, alpha, direction, step):
+    """One element of :meth:`PlaneCatalogue.next_plane` (c: the trusted planes of the line's
+    polarity; α finite)."""
+    n = len(c)
+    if n == 0:
+        return np.nan
+    x = alpha - direction * 0.5 * step
+    if direction > 0:
+        k = _search_left(c, x) - 1
+        if k < 0:
+            return np.nan
+    else:
+        k = _search_right(c, x)
+        if k >= n:
+            return np.nan
+    v = c[k]
+    if np.abs(v - x) <= 2.0 * step:
+        return v
+    return np.nan
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _snap1(c, other, x, tol, period):
+    """One element of :meth:`PlaneCatalogue.snap` (c: the trusted planes of its polarity, other:
+    of the other; x finite). Returns (α, status)."""
+    n = len(c)
+    snapped = False
+    covered = False
+    near = 0
+    if n:
+        k = _search_left(c, x)
+        lo = min(max(k - 1, 0), n - 1)
+        hi = min(max(k, 0), n - 1)
+        dlo = np.abs(x - c[lo])
+        dhi = np.abs(x - c[hi])
+        near = lo if dlo <= dhi else hi
+        d = min(dlo, dhi)
+        snapped = d <= tol
+        covered = (k > 0) and (k < n) and ((c[hi] - c[lo]) <= 1.5 * period)
+    wrong = False
+    m = len(other)
+    if m:
+        j = min(max(_search_left(other, x), 1), m) - 1
+        d_o = min(np.abs(x - other[j]), np.abs(x - other[min(j + 1, m - 1)]))
+        wrong = (d_o <= tol) and not snapped
+    if snapped:
+        return c[near], 1
+    if (covered and not snapped) or wrong:
+        return np.nan, -1
+    return x, 0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _agrees1(check, i, alpha, lim):
+    """One line of :meth:`Identifier._hline_agrees`: row i of the (L, C) check array."""
+    known = False
+    d = np.inf
+    for j in range(check.shape[1]):
+        cj = check[i, j]
+        if np.isfinite(cj):
+            known = True
+            e = np.abs(cj - alpha)
+            if e < d:
+                d = e
+    return (not known) or d <= lim
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _count_kernel(alpha, method, hops, pol, l_n, left, right, lp, rp, gap, gap_sd, vx_left,
+                  vx_right, step_pos, step_neg, s_min, period, spacing, sx, use_cat, c_pos, c_neg,
+                  snap_tol, use_check, check, check_lim, max_iter, consistency, extrapolate,
+                  length_ratio, parallel, spacing_tol, continuity, m_counting, no_hops):
+    """:meth:`Identifier._count` (the NumPy reference), line by line. Updates α (L,) float64,
+    method (L,) int8 and hops (L,) int32 in place; returns the refused count."""
+    L = len(alpha)
+    s_of = np.empty(L)
+    for i in range(L):
+        s_of[i] = step_pos if pol[i] > 0 else step_neg
+    tol = consistency * s_min
+    lim_cont = continuity
+    n_refused = 0
+    cand = np.empty(L)
+    hc = np.empty(L, np.int64)
+    for _ in range(max_iter):
+        any_ok = False
+        any_new = False
+        n_ref = 0
+        for i in range(L):
+            cand[i] = np.nan
+            if np.isfinite(alpha[i]):
+                continue
+            A = left[i]
+            B = right[i]
+            okA = A >= 0 and np.isfinite(alpha[A]) and pol[A] != pol[i]
+            okB = B >= 0 and np.isfinite(alpha[B]) and pol[B] != pol[i]
+            if not (okA or okB):
+                continue
+            any_ok = True
+            pi = pol[i]
+            c_me = c_pos if pi == 1 else c_neg
+            c_ot = c_neg if pi == 1 else c_pos
+            impA = 0.0
+            impB = 0.0
+            if okA:
+                impA = alpha[A] - s_of[A]
+                if use_cat and (pi == 1 or pi == -1):
+                    ca = _next_plane1(c_me, alpha[A], 1, s_min)
+                    if np.isfinite(ca) and np.abs(ca - impA) <= consistency * s_min:
+                        impA = ca
+            if okB:
+                impB = alpha[B] + s_of[i]
+                if use_cat and (pi == 1 or pi == -1):
+                    cb = _next_plane1(c_me, alpha[B], -1, s_min)
+                    if np.isfinite(cb) and np.abs(cb - impB) <= consistency * s_min:
+                        impB = cb
+            refused = False
+            c = np.nan
+            if okA and okB:
+                if np.abs(impA - impB) <= tol:
+                    c = 0.5 * (impA + impB)
+                else:
+                    refused = True
+            elif extrapolate:
+                # (b) one neighbour N and its other-side neighbour NN
+                if okA:
+                    N = A
+                    NN = left[A]
+                    my = lp[i]
+                    pp = lp[N]
+                    imp = impA
+                else:
+                    N = B
+                    NN = right[B]
+                    my = rp[i]
+                    pp = rp[N]
+                    imp = impB
+                if my < 0:
+                    my = 0
+                good = NN >= 0
+                if good:
+                    good = np.isfinite(alpha[NN]) and pol[NN] != pol[N]
+                if good:
+                    if okA:
+                        good = np.abs(alpha[NN] - s_of[NN] - alpha[N]) <= tol
+                    else:
+                        good = np.abs(alpha[N] - s_of[N] - alpha[NN]) <= tol
+                good = good and pp >= 0
+                ppi = pp if pp >= 0 else 0
+                ln_ratio = l_n[i] / max(l_n[N], 1)
+                good = good and (ln_ratio >= length_ratio) and (ln_ratio <= 1.0 / length_ratio)
+                if np.isfinite(spacing):
+                    good = good and gap_sd[my] <= parallel * spacing
+                good = good and np.abs(gap[my] / max(gap[ppi], 1e-6) - 1.0) <= spacing_tol
+                if good:
+                    c = imp
+                else:
+                    refused = True
+            # Depth continuity with the neighbour(s) used.
+            if np.isfinite(c) and okA:
+                q = lp[i] if lp[i] >= 0 else 0
+                z_me = sx / (vx_right[q] + c)
+                z_n = sx / (vx_left[q] + alpha[A])
+                dz_step = z_n * z_n * s_min / np.abs(sx)
+                bad = not (np.abs(z_me - z_n) <= lim_cont * dz_step)
+                bad = bad and z_n > 0
+                bad = bad or not (z_me > 0)
+                if bad:
+                    c = np.nan
+                    refused = True
+            if np.isfinite(c) and okB:
+                q = rp[i] if rp[i] >= 0 else 0
+                z_me = sx / (vx_left[q] + c)
+                z_n = sx / (vx_right[q] + alpha[B])
+                dz_step = z_n * z_n * s_min / np.abs(sx)
+                bad = not (np.abs(z_me - z_n) <= lim_cont * dz_step)
+                bad = bad and z_n > 0
+                bad = bad or not (z_me > 0)
+                if bad:
+                    c = np.nan
+                    refused = True
+            if use_check and np.isfinite(c):
+                if not _agrees1(check, i, c, check_lim):
+                    c = np.nan
+                    refused = True
+            if use_cat and np.isfinite(c) and (pi == 1 or pi == -1):
+                c, status = _snap1(c_me, c_ot, c, snap_tol, period)
+                if status < 0:
+                    refused = True
+            cand[i] = c
+            if refused:
+                n_ref += 1
+            if np.isfinite(c):
+                any_new = True
+                h = no_hops
+                if okA:
+                    h = hops[A]
+                if okB and hops[B] < h:
+                    h = hops[B]
+                hc[i] = h + 1
+        if not any_ok:
+            break
+        n_refused = n_ref
+        if not any_new:
+            break
+        for i in range(L):
+            if np.isfinite(cand[i]):
+                alpha[i] = cand[i]
+                method[i] = m_counting
+                hops[i] = min(hc[i], no_hops)
+    return n_refused
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _snap_kernel(alpha, pol, c_pos, c_neg, tol, period):
+    """:meth:`PlaneCatalogue.snap`, element by element. Returns (α, status)."""
+    n = len(alpha)
+    out = alpha.copy()
+    status = np.zeros(n, np.int8)
+    for i in range(n):
+        x = alpha[i]
+        if not np.isfinite(x):
+            continue
+        if pol[i] == 1:
+            out[i], status[i] = _snap1(c_pos, c_neg, x, tol, period)
+        elif pol[i] == -1:
+            out[i], status[i] = _snap1(c_neg, c_pos, x, tol, period)
+    return out, status
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _propagate_kernel(p_idx, c_idx, score, valid, count, parent_alpha, parent_hops, c_alpha,
+                      c_method, c_hops, c_blocked, weak, use_weak, min_overlap, same_tol,
+                      min_score, ambiguity, use_check, check, check_lim, forward, method,
+                      m_intra, m_none, hop_margin, no_hops):
+    """:meth:`Identifier._propagate` (the NumPy reference) after its early returns, link by link.
+    Updates the child's α, method, hops and blocked in place; returns (hline refusals,
+    conflicts, whether the backward arbitration ran)."""
+    K = len(p_idx)
+    Lc = len(c_alpha)
+    best_s = np.full(Lc, -np.inf)
+    best_j = np.full(Lc, -1, np.int64)
+    ok = np.zeros(K, np.bool_)
+    any_ok = False
+    for j in range(K):
+        c = c_idx[j]
+        pa = parent_alpha[p_idx[j]]
+        o = (np.isfinite(pa) and valid[j] and count[j] >= min_overlap and not c_blocked[c]
+             and c_method[c] != m_intra)
+        if use_weak and weak[j]:
+            o = False
+        ok[j] = o
+        if o:
+            any_ok = True
+            if score[j] > best_s[c]:   # the best score, the first of equal ones (lexsort)
+                best_s[c] = score[j]
+                best_j[c] = j
+    if not any_ok:
+        return 0, 0, False
+    comp = np.zeros(Lc)
+    for j in range(K):
+        if ok[j]:
+            c = c_idx[j]
+            if np.abs(parent_alpha[p_idx[j]] - parent_alpha[p_idx[best_j[c]]]) > same_tol:
+                if score[j] > comp[c]:
+                    comp[c] = score[j]
+    n_bad = 0
+    tgt = np.empty(Lc, np.int64)
+    ta = np.empty(Lc)
+    th = np.empty(Lc, np.int64)
+    nt = 0
+    for c in range(Lc):
+        j = best_j[c]
+        if j < 0:
+            continue
+        s = score[j]
+        if not (s >= min_score and comp[c] < ambiguity * s):
+            continue
+        a = parent_alpha[p_idx[j]]
+        if use_check and not _agrees1(check, c, a, check_lim):
+            n_bad += 1
+            c_blocked[c] = True
+            continue
+        tgt[nt] = c
+        ta[nt] = a
+        th[nt] = parent_hops[p_idx[j]] + 1
+        nt += 1
+    all_free = True
+    free = np.zeros(nt, np.bool_)
+    for q in range(nt):
+        c = tgt[q]
+        if not np.isfinite(c_alpha[c]):
+            free[q] = True
+            c_alpha[c] = ta[q]
+            c_method[c] = method
+            c_hops[c] = th[q]
+        else:
+            all_free = False
+    if forward or all_free:
+        return n_bad, 0, False
+    # Backward: arbitrate against what the forward chain gave.
+    n_clash = 0
+    for q in range(nt):
+        if free[q]:
+            continue
+        c = tgt[q]
+        a2, h2 = ta[q], th[q]
+        if np.abs(c_alpha[c] - a2) <= same_tol:
+            c_hops[c] = min(c_hops[c], h2)
+            continue
+        hc = c_hops[c]
+        if h2 + hop_margin <= hc:
+            c_alpha[c] = a2
+            c_method[c] = method
+            c_hops[c] = h2
+        elif not (hc + hop_margin <= h2):
+            c_alpha[c] = np.nan
+            c_method[c] = m_none
+            c_hops[c] = no_hops
+            c_blocked[c] = True
+            n_clash += 1
+    return n_bad, n_clash, True
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _unique_kernel(o, a, thr, pol, label, rmin, rmax, col, near_px, method, hops, n_rows, m_intra,
+                   drop):
+    """The pairs loop of :meth:`Identifier._unique`: lines ``o`` sorted by their α ``a``; sets
+    ``drop`` (L,) bool. Every pair whose α differ by at most ``thr`` is visited (α sorted: the
+    pairs of one line end at the first that differs more)."""
+    n = len(o)
+    for i in range(n):
+        x = o[i]
+        for j in range(i + 1, n):
+            if not (a[j] - a[i] <= thr):
+                break
+            y = o[j]
+            if pol[x] != pol[y] or label[x] != label[y]:
+                continue
+            if min(rmax[x], rmax[y]) - max(rmin[x], rmin[y]) < 2:
+                continue
+            if not (np.abs(col[x] - col[y]) < near_px):
+                continue
+            ix, iy = method[x] == m_intra, method[y] == m_intra
+            hx, hy = -hops[x], -hops[y]
+            nx, ny = n_rows[x], n_rows[y]
+            if ix == iy and hx == hy and nx == ny:
+                drop[x] = True
+                drop[y] = True
+            elif (ix > iy) or (ix == iy and (hx > hy or (hx == hy and nx > ny))):
+                drop[y] = True
+            else:
+                drop[x] = True
+
+
+@numba.njit(cache=True, nogil=True)
+def _no_split_kernel(o, parent, child, rmin, rmax, max_overlap):
+    """The greedy loop of :func:`_no_split`, links ``o`` in (parent, −score) order."""
+    ok = np.ones(len(parent), np.bool_)
+    kept = np.empty(len(o), np.int64)
+    n = len(o)
+    s = 0
+    while s < n:
+        e = s
+        while e < n and parent[o[e]] == parent[o[s]]:
+            e += 1
+        nk = 0
+        if e - s >= 2:
+            for q in range(s, e):
+                j = o[q]
+                c = child[j]
+                hit = False
+                for t in range(nk):
+                    k = kept[t]
+                    if min(rmax[c], rmax[child[k]]) - max(rmin[c], rmin[child[k]]) + 1 > max_overlap:
+                        hit = True
+                        break
+                if hit:
+                    ok[j] = False
+                else:
+                    kept[nk] = j
+                    nk += 1
+        s = e
+    return ok
