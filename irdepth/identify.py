@@ -1137,8 +1137,14 @@ class Identifier:
     @property
     def spacing_px(self) -> float:
         """Median same-polarity line spacing over the recent frames, pixels (NaN if unknown)."""
+        key = tuple(self._spacings)   # the same float objects until the next push
+        cached = getattr(self, "_spacing_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
         v = [s for s in self._spacings if np.isfinite(s)]
-        return float(np.median(v)) if v else float("nan")
+        out = float(np.median(v)) if v else float("nan")
+        self._spacing_cache = (key, out)
+        return out
 
     def step_guess(self) -> float:
         """A rough α step for tolerances: the learnt one, or half the image spacing over fx

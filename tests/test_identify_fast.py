@@ -1,0 +1,180 @@
+"""The compiled identification kernels give the NumPy reference code's results bit for bit.
+
+``irdepth.identify`` runs the inner loops of the window solve (counting, propagation, snapping to
+the catalogue, unique planes, the no-split rule) as numba kernels; the NumPy code they replace
+stays in the module and runs instead with ``identify._FAST = False``. Here both run on the real
+detectors' features of short simulated 320×240 captures (a person behind a moving occluder, and
+objects with the stripe light on the left, Sx < 0), offline and causal, and every output of every frame — the V-lines,
+α, method, confidence, β, the refusal counts — must be identical (NaN where NaN). The runs must
+also exercise the kernels: lines identified by tracking and by counting, refusals counted.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import irdepth.identify as identify
+from irdepth.identify import Identifier, IdentifyConfig, PlaneCatalogue, identify_sequence
+from irdepth.recording import Recording
+from irdepth.rig import ReferenceStrip, StripeLight, default_rig
+from irdepth.sim.simulate import simulate
+from irdepth.types import METHOD_COUNTING, METHOD_INTER_BACKWARD, METHOD_INTER_FORWARD
+
+W, H = 320, 240
+
+
+def _real_features(rec: Recording) -> list:
+    """The real detectors, as the offline pipeline runs them (H-line XOR with the previous and
+    the next frame's responses)."""
+    from irdepth.hline import hline_candidates, locate_hline
+    from irdepth.silhouette import background_model, ir_silhouette
+    from irdepth.vlines import detect_vlines
+
+    bg = background_model(rec.background_ir())
+    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
+    cands = [hline_candidates(f) for f in frames]
+    n = len(frames)
+    out = []
+    for i in range(n):
+        nb = [j for j in (i - 1, i + 1) if 0 <= j < n]
+        if len(nb) < 2:
+            nb = [j for j in (i - 1, i + 1, i + 2, i - 2) if 0 <= j < n][:2]
+        mask, resp = cands[i]
+        hl = locate_hline(resp, mask, prev_response=cands[nb[0]][1], next_response=cands[nb[1]][1])
+        sil = ir_silhouette(frames[i], bg, hline=hl)
+        out.append((i, hl, detect_vlines(frames[i], sil, hline=hl), sil))
+    return out
+
+
+@pytest.fixture(scope="module")
+def occlude(tmp_path_factory):
+    path = tmp_path_factory.mktemp("fast") / "occlude"
+    simulate(path, scene="occlude", n_frames=20, rig=default_rig(W, H), seed=0, overwrite=True)
+    return _real_features(Recording(path)), Recording(path).rig
+
+
+@pytest.fixture(scope="module")
+def mirrored(tmp_path_factory):
+    rig = default_rig(W, H)
+    rig = rig.replace(stripe_light=StripeLight(position_m=(-0.45, 0.0, 0.0)),
+                      reference_strip=ReferenceStrip(columns_px=(300, 316),
+                                                     plane=rig.reference_strip.plane))
+    path = tmp_path_factory.mktemp("fast") / "mirrored"
+    simulate(path, scene="objects", n_frames=20, rig=rig, seed=4, overwrite=True)
+    return _real_features(Recording(path)), Recording(path).rig
+
+
+def _run(features, rig, cfg, fast: bool, monkeypatch):
+    monkeypatch.setattr(identify, "_FAST", fast)
+    return identify_sequence(rig, features, cfg)
+
+
+def _lockstep(features, rig, cfg, monkeypatch):
+    """Both paths side by side, push by push; after every push the window's state (α, method,
+    hops, blocked, refusals of every frame) must be identical too, not only the outputs."""
+    def same_state(fa, fb, when):
+        assert np.array_equal(fa.alpha, fb.alpha, equal_nan=True), (when, fa.index)
+        for name in ("method", "hops", "blocked"):
+            x, y = getattr(fa, name), getattr(fb, name)
+            assert x.dtype == y.dtype and np.array_equal(x, y), (when, fa.index, name)
+        assert list(fa.rejected.items()) == list(fb.rejected.items()), (when, fa.index)
+
+    fast, ref = Identifier(rig, cfg), Identifier(rig, cfg)
+    out_fast, out_ref = [], []
+    frames = {}   # every frame that was in the window: its final state is compared at the end
+    for feat in features:
+        monkeypatch.setattr(identify, "_FAST", True)
+        out_fast += fast.push(*feat)
+        monkeypatch.setattr(identify, "_FAST", False)
+        out_ref += ref.push(*feat)
+        assert len(fast.window) == len(ref.window)
+        for fa, fb in zip(fast.window, ref.window):
+            same_state(fa, fb, feat[0])
+            frames[fa.index] = (fa, fb)
+    monkeypatch.setattr(identify, "_FAST", True)
+    out_fast += fast.flush()
+    monkeypatch.setattr(identify, "_FAST", False)
+    out_ref += ref.flush()
+    for fa, fb in frames.values():
+        same_state(fa, fb, "final")
+    return out_fast, out_ref
+
+
+def _assert_identical(fast, ref):
+    assert [fl.index for fl in fast] == [fl.index for fl in ref]
+    for a, b in zip(fast, ref):
+        for name in ("row", "col_px", "start", "polarity"):
+            x, y = getattr(a.vlines, name), getattr(b.vlines, name)
+            assert x.dtype == y.dtype and np.array_equal(x, y), (a.index, name)
+        for name in ("alpha", "method", "confidence"):
+            x, y = getattr(a, name), getattr(b, name)
+            assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), \
+                (a.index, name)
+        assert np.array_equal(a.beta, b.beta, equal_nan=True) and a.beta_predicted == b.beta_predicted
+        assert list(a.rejected.items()) == list(b.rejected.items()), a.index
+
+
+def _totals(results):
+    seg_px = {}
+    rej = {}
+    for fl in results:
+        n = np.diff(fl.vlines.start)
+        for m in (METHOD_INTER_FORWARD, METHOD_INTER_BACKWARD, METHOD_COUNTING):
+            seg_px[m] = seg_px.get(m, 0) + int(n[fl.method == m].sum())
+        for k, v in fl.rejected.items():
+            rej[k] = rej.get(k, 0) + v
+    return seg_px, rej
+
+
+@pytest.mark.parametrize("scene", ["occlude", "mirrored"])
+@pytest.mark.parametrize("causal", [False, True])
+def test_fast_equals_reference(scene, causal, request, monkeypatch):
+    features, rig = request.getfixturevalue(scene)
+    cfg = IdentifyConfig(causal=causal)
+    fast, ref = _lockstep(features, rig, cfg, monkeypatch)
+    _assert_identical(fast, ref)
+    # The kernels were exercised: tracked and counted lines, refusals.
+    px, rej = _totals(ref)
+    assert px[METHOD_INTER_FORWARD] > 0 and px[METHOD_COUNTING] > 0
+    if not causal:
+        assert px[METHOD_INTER_BACKWARD] > 0
+    assert rej["counting"] > 0 and rej["catalogue"] > 0
+
+
+def test_fast_equals_reference_without_catalogue(occlude, monkeypatch):
+    """No catalogue: counting steps by the learnt α step alone, nothing is snapped; the weak-link
+    rule on."""
+    features, rig = occlude
+    cfg = IdentifyConfig(catalogue=False, sweep_prediction=False, link_weak_shift=0.08)
+    fast = _run(features, rig, cfg, True, monkeypatch)
+    ref = _run(features, rig, cfg, False, monkeypatch)
+    _assert_identical(fast, ref)
+    px, _ = _totals(ref)
+    assert px[METHOD_COUNTING] > 0
+
+
+def test_snap_fast_equals_reference(monkeypatch):
+    """Snapping on its edge cases: α on a plane, halfway between two, beyond both ends, NaN,
+    an empty polarity, a plane of the other polarity nearby."""
+    cat = PlaneCatalogue()
+    cat._trusted = {1: np.array([0.10, 0.13, 0.16, 0.25]), -1: np.array([0.115, 0.145])}
+    rng = np.random.default_rng(0)
+    alpha = np.r_[cat._trusted[1], cat._trusted[-1], 0.115, 0.145, 0.205, 0.0, 0.4, np.nan,
+                  rng.uniform(0.05, 0.3, 400)]
+    pol = np.r_[np.ones(4), -np.ones(2), 1, 1, 1, -1, -1, 1,
+                rng.choice([-1, 1], 400)].astype(np.int8)
+    for step, period in ((0.015, 0.03), (0.015, 0.1), (0.0, 0.03)):
+        monkeypatch.setattr(identify, "_FAST", True)
+        a1, s1 = cat.snap(alpha, pol, step, period)
+        monkeypatch.setattr(identify, "_FAST", False)
+        a0, s0 = cat.snap(alpha, pol, step, period)
+        assert np.array_equal(a1, a0, equal_nan=True) and np.array_equal(s1, s0)
+        assert s0.dtype == s1.dtype == np.int8
+    # The three outcomes all occur (α on a plane snaps; between two planes is refused).
+    assert set(np.unique(s0)) == {-1, 0, 1}
+    cat._trusted = {1: np.zeros(0), -1: np.array([0.115])}
+    monkeypatch.setattr(identify, "_FAST", True)
+    a1, s1 = cat.snap(alpha, pol, 0.015, 0.03)
+    monkeypatch.setattr(identify, "_FAST", False)
+    a0, s0 = cat.snap(alpha, pol, 0.015, 0.03)
+    assert np.array_equal(a1, a0, equal_nan=True) and np.array_equal(s1, s0)
