@@ -814,7 +814,19 @@ class _Frame:
         sil8 = sil.astype(np.uint8)
         _, lab = cv2.connectedComponents(sil8, connectivity=8)
         pix_label = lab[rows, ci] if len(rows) else np.zeros(0, np.int64)
-        if len(rows):
+        if len(rows) and _FAST:
+            # The same distances, on the box around the line pixels only: a distance below
+            # outline_px (all the confidence uses) is a chamfer path shorter than outline_px /
+            # 0.955 pixels, inside the box; beyond that only ">= outline_px" is kept.
+            m = int(math.ceil(max(cfg.outline_px, 0.0) / 0.95)) + 3
+            r0, r1 = max(int(rows.min()) - m, 0), min(int(rows.max()) + m + 1, H)
+            c0, c1 = max(int(ci.min()) - m, 0), min(int(ci.max()) + m + 1, W)
+            box = np.ascontiguousarray(sil8[r0:r1, c0:c1])
+            rr, cc = rows - r0, ci - c0
+            d_in = cv2.distanceTransform(box, cv2.DIST_L2, 3)
+            d_out = cv2.distanceTransform(1 - box, cv2.DIST_L2, 3)
+            outline = np.where(sil[rows, ci], d_in[rr, cc], d_out[rr, cc])
+        elif len(rows):
             d_in = cv2.distanceTransform(sil8, cv2.DIST_L2, 3)
             d_out = cv2.distanceTransform(1 - sil8, cv2.DIST_L2, 3)
             outline = np.where(sil[rows, ci], d_in[rows, ci], d_out[rows, ci])
@@ -898,6 +910,10 @@ class _Frame:
         if not ok.any():
             return parent
         err = np.where(ok, err, np.inf)
+        if _FAST:  # the same, compiled (_bridge_kernel)
+            parent = _bridge_kernel(np.argsort(err.min(axis=1)), err)
+            _, line = np.unique(parent, return_inverse=True)
+            return line.astype(np.int64)
         used_lower = set()
         for u in np.argsort(err.min(axis=1)):
             if not np.isfinite(err[u].min()):
@@ -2450,3 +2466,37 @@ def _no_split_kernel(o, parent, child, rmin, rmax, max_overlap):
                     nk += 1
         s = e
     return ok
+
+
+@numba.njit(cache=True, nogil=True)
+def _bridge_kernel(order, err):
+    """The union loop of :meth:`_Frame._bridge`: upper segments in ``order`` (by their best
+    error), each joined to its best free lower segment; returns every segment's root."""
+    S = err.shape[0]
+    parent = np.arange(S)
+    used = np.zeros(S, np.bool_)
+    for u in order:
+        row = err[u]
+        lo = 0
+        best = row[0]
+        for j in range(1, S):
+            if row[j] < best:       # np.argmin: the first of equal minima
+                best = row[j]
+                lo = j
+        if not np.isfinite(best):
+            break
+        if used[lo]:
+            continue
+        used[lo] = True
+        a, b = u, lo
+        while parent[a] != a:
+            a = parent[a]
+        while parent[b] != b:
+            b = parent[b]
+        parent[b] = a
+    for k in range(S):
+        a = k
+        while parent[a] != a:
+            a = parent[a]
+        parent[k] = a
+    return parent
