@@ -63,7 +63,9 @@ Beyond the paper, each switchable (:class:`IdentifyConfig`):
 Streaming, bounded memory: :class:`Identifier` holds a window of ``lag`` frames (about one sweep
 period offline, 0 in ``causal`` mode), re-solves it every ``solve_every`` frames (every frame in
 causal mode), and emits the oldest frames once they leave the window; an emitted frame's α stay
-fixed and seed the next frames.
+fixed and seed the next frames. The inner loops of the solve are compiled (numba, at the end of
+the module); the NumPy code they replace stays as the reference (``_FAST = False``), and
+``tests/test_identify_fast.py`` checks that both give the same results bit for bit.
 """
 from __future__ import annotations
 

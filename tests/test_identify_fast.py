@@ -178,3 +178,49 @@ def test_snap_fast_equals_reference(monkeypatch):
     monkeypatch.setattr(identify, "_FAST", False)
     a0, s0 = cat.snap(alpha, pol, 0.015, 0.03)
     assert np.array_equal(a1, a0, equal_nan=True) and np.array_equal(s1, s0)
+
+
+def test_propagate_fast_equals_reference(monkeypatch):
+    """Tracking on random links built to hit every branch: tied scores, competitors with
+    another α (ambiguity), blocked and crossing-identified children, the H-line check, and the
+    backward arbitration (override, agree, clash) that the captures above never reach."""
+    from types import SimpleNamespace
+
+    rig = default_rig(W, H)
+    planes = np.array([0.100, 0.115, 0.130, 0.1301, np.nan])
+    n_clash = n_over = 0
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        Lp, Lc, K = 25, 25, 90
+        ident = Identifier(rig, IdentifyConfig(hline_check=bool(seed % 2)))
+        ident._pair_steps[1].extend([0.015] * 5)
+        ident._pair_steps[-1].extend([0.015] * 5)
+        link = dict(a=rng.integers(0, Lp, K), b=rng.integers(0, Lc, K),
+                    count=rng.integers(1, 12, K),
+                    fwd=np.round(rng.uniform(0.3, 1.0, K), 1), bwd=np.round(rng.uniform(0.3, 1.0, K), 1),
+                    fwd_ok=rng.uniform(size=K) < 0.9, bwd_ok=rng.uniform(size=K) < 0.9,
+                    shift_px=rng.uniform(0, 3, K))
+        parent = (rng.choice(planes, Lp), rng.integers(0, 6, Lp).astype(np.int32))
+        check = np.where(rng.uniform(size=(Lc, 5)) < 0.5, rng.choice(planes[:4], (Lc, 5)), np.nan)
+        start = dict(alpha=rng.choice(planes, Lc),
+                     method=rng.choice([0, 1, 2, 3], Lc).astype(np.int8),
+                     hops=rng.integers(0, 8, Lc).astype(np.int32),
+                     blocked=rng.uniform(size=Lc) < 0.1)
+        for forward in (True, False):
+            res = []
+            for fast in (True, False):
+                monkeypatch.setattr(identify, "_FAST", fast)
+                child = SimpleNamespace(**{k: v.copy() for k, v in start.items()},
+                                        alpha_check=check, nb=None,
+                                        rejected=dict(conflicts=0, hline=0))
+                ident._propagate(link, parent, child, forward=forward, method=3)
+                res.append(child)
+            f, r = res
+            assert np.array_equal(f.alpha, r.alpha, equal_nan=True), (seed, forward)
+            for name in ("method", "hops", "blocked"):
+                assert getattr(f, name).dtype == getattr(r, name).dtype
+                assert np.array_equal(getattr(f, name), getattr(r, name)), (seed, forward, name)
+            assert f.rejected == r.rejected, (seed, forward)
+            n_clash += r.rejected["conflicts"]
+            n_over += int(((r.method == 3) & np.isfinite(start["alpha"])).sum())
+    assert n_clash > 0 and n_over > 0    # the arbitration's branches were taken
