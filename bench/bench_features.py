@@ -17,7 +17,8 @@ work and does not depend on other processes' load) — and the figures against g
   single plane per segment gets wrong): all of them, the *mixed* ones (that do follow a true
   edge for most of their pixels; ``mixed_off_pixel_fraction`` is the share of all segment
   pixels that such segments get wrong) and, apart, those on no stripe edge at all — for the
-  segments as detected and as linked (``split=False, min_relative_strength=0``, not timed);
+  segments as detected and as linked (``split=False, min_relative_strength=0,
+  min_pattern_support=0``, not timed);
 * silhouette: recall / precision / IoU of the true foreground, and the part of the silhouette
   that is not the subject (cast shadow, and the rest).
 
@@ -135,7 +136,7 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         tr, tc, ta, tp, on = ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"], lit,
                                             mask=fg)
         v0 = detect_vlines(frames[i], s, hline=h, split=False,  # as linked (not timed)
-                           min_relative_strength=0.0)
+                           min_relative_strength=0.0, min_pattern_support=0.0)
         for name, vv in (("vline_purity", v), ("vline_purity_unsplit", v0)):
             pm = ev.vline_purity_metrics(vv.row, vv.col_px, vv.start, vv.polarity, tr, tc, tp, ta)
             for k in pkeys:

@@ -39,9 +39,12 @@ TOL = dict(
     hline_planes_recall=0.91,    # planes 320×240 (measured 0.929)
     hline_planes_false=0.075,    # … (measured 0.065)
     hline_error_px=0.1,          # median |row − true row| (measured 0.05–0.065)
-    vline_recall_interior=0.95,  # ≥ 3 px from the outline (measured 0.960)
-    vline_recall_all=0.87,       # all foreground edge pixels (measured 0.886; 0.884 without
-                                 # the envelope normalisation)
+    vline_recall_interior=0.93,  # ≥ 3 px from the outline (measured 0.937; 0.960 without the
+                                 # pattern-support filter: at 320×240 an arm is narrower than
+                                 # a stripe period; at 640×480 0.971 → 0.970)
+    vline_recall_all=0.85,       # all foreground edge pixels (measured 0.863; 0.886 without
+                                 # the pattern-support filter, 0.884 without the envelope
+                                 # normalisation)
     vline_board_error_px=0.15,   # fronto-parallel board (measured 0.054)
     vline_mixed=0.03,
     vline_split_off=0.8,         # mixed segments' wrong pixels after / before the split (0.66)
@@ -508,11 +511,12 @@ def test_vline_never_bridges_a_silhouette_gap():
     img[:, 20:] = 200                                          # one straight edge at x = 19.5
     sil = np.ones_like(img, bool)
     sil[30, :] = False                                         # a one-row gap
-    v = detect_vlines(img, sil, max_gap_rows=3)
+    # (one edge alone is no stripe pattern: the pattern-support filter is off)
+    v = detect_vlines(img, sil, max_gap_rows=3, min_pattern_support=0.0)
     assert v.n_segments == 2
     assert all(int(v.segment(k)[0].max()) < 30 or int(v.segment(k)[0].min()) > 30
                for k in range(2))
-    v = detect_vlines(img, None, max_gap_rows=3)
+    v = detect_vlines(img, None, max_gap_rows=3, min_pattern_support=0.0)
     assert v.n_segments == 1 and len(v.row) == 60
 
 
@@ -561,14 +565,79 @@ def test_vline_split_and_weak_filter_cut_the_wrong_pixels_of_mixed_segments_by_a
     Measured: 20 % of the segment pixels as linked, 13 % after the split and the weak-segment
     filter; recall of the foreground edge pixels 0.884 → 0.884 (pieces of 3 px and more kept).
     """
-    before, off0, rec0 = _purity(walk, split=False, min_relative_strength=0.0)
-    after, off1, rec1 = _purity(walk)
+    # (the pattern-support filter, tested on its own below, is off in both)
+    before, off0, rec0 = _purity(walk, split=False, min_relative_strength=0.0,
+                                 min_pattern_support=0.0)
+    after, off1, rec1 = _purity(walk, min_pattern_support=0.0)
     assert before["n_pixels"] > 10000
     assert off1 <= TOL["vline_split_off"] * off0, (off0, off1)
     assert rec1 >= rec0 - TOL["vline_split_recall_loss"], (rec0, rec1)
     # The pixels of impure segments of any kind (74 % → 61 %) fall too.
     frac = lambda t: t["impure_pixels"] / t["n_pixels"]
     assert frac(after) <= 0.9 * frac(before), (frac(before), frac(after))
+
+
+
+def test_vline_pattern_support_drops_segments_on_no_stripe_edge(walk):
+    """Segments outside the stripe pattern — outline, occluding contour, shadow border — are
+    dropped (walk 320×240, 12 frames).
+
+    Measured: pixels of segments with no pixel on a true stripe edge 3 460 → 1 935 (of
+    12 449 → 10 400 segment pixels); pixels on the true edge their segment follows 7 352 →
+    7 067; recall of the foreground edge pixels within 0.5 px 0.880 → 0.857 (an arm narrower
+    than a stripe period holds edges with no neighbour of the pattern; at 640×480, 2 s, the
+    loss is 0.0014 on walk and on objects).
+    """
+    before, _, rec0 = _purity(walk, min_pattern_support=0.0)
+    after, _, rec1 = _purity(walk)
+    assert before["no_edge_pixels"] > 2000
+    assert after["no_edge_pixels"] <= 0.6 * before["no_edge_pixels"], (before, after)
+    # the pixels on a true edge: those of segments that follow one for most of their length
+    kept_true = lambda t: t["n_pixels"] - t["off_pixels"]
+    assert kept_true(after) >= 0.95 * kept_true(before), (before, after)
+    assert rec1 >= rec0 - 0.03, (rec0, rec1)
+
+
+def _pattern_image(lone_col, width=96, period=16, x0=8.3, n_edges=6, flip=False):
+    """Rows of a stripe pattern (``n_edges`` alternating edges ``period`` / 2 apart from
+    ``x0``), then a lone bright step at ``lone_col`` (an outline); mirrored with ``flip``."""
+    x = np.arange(width)[None, :]
+    step = lambda c0: 0.5 * (1 + erf((x - c0) / (1.2 * math.sqrt(2))))
+    img = 40.0 + sum((-1) ** k * 150 * step(x0 + k * period / 2) for k in range(n_edges))
+    img = img + 120 * step(lone_col)
+    img = np.repeat(img, 40, axis=0).astype(np.float32)
+    return img[:, ::-1].copy() if flip else img
+
+
+@pytest.mark.parametrize("flip", [False, True])
+def test_vline_pattern_support_keeps_the_pattern_drops_a_lone_edge_mirror_symmetric(flip):
+    img = _pattern_image(80.4, flip=flip)
+    med = lambda v: sorted(round(float(np.median(v.segment(s)[1])), 1)
+                           for s in range(v.n_segments))
+    mirror = (lambda c: round(95 - c, 1)) if flip else (lambda c: c)
+    pattern = sorted(mirror(8.3 + 8 * k) for k in range(6))
+    kw = dict(normalize=False)
+    assert med(detect_vlines(img, min_pattern_support=0.0, **kw)) == \
+        sorted(pattern + [mirror(80.4)])
+    assert med(detect_vlines(img, **kw)) == pattern
+    # The pattern compressed to 10 px (a slanted surface): kept by the even spacing.
+    img = _pattern_image(80.4, period=10, x0=20.3, flip=flip)
+    assert med(detect_vlines(img, **kw)) == sorted(mirror(20.3 + 5 * k) for k in range(6))
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(min_pattern_support=1.5), "min_pattern_support must be in"),
+    (dict(pattern_tol=0.5), "pattern_tol must be in"),
+    (dict(pattern_ratio=0.0), "pattern_ratio must be in"),
+    (dict(pattern_max_gap=-1.0), "pattern_max_gap must be a positive"),
+])
+def test_vline_pattern_support_bad_parameters(kw, match):
+    img = _pattern_image(80.4)
+    with pytest.raises(InputError, match=match):
+        detect_vlines(img, **kw)
+    r, c, p, st = edge_pixels(img)
+    with pytest.raises(InputError, match=match):
+        link_edges(r, c, p, img.shape, strength=st, **kw)
 
 
 def _edge_image(col_of_row, width=48, sigma=1.2, seed=5):
@@ -588,9 +657,9 @@ def test_vline_split_cuts_a_stripe_edge_that_turns_into_another_edge(kind):
     else:                # 0.9 px to the right from row 30 on: within link_px, another edge
         col = np.where(rows < 30, 20.3, 21.2)
     img = _edge_image(col)
-    linked = detect_vlines(img, split=False)
+    linked = detect_vlines(img, split=False, min_pattern_support=0.0)  # one edge: no pattern
     assert linked.n_segments == 1 and linked.length[0] == 60
-    v = detect_vlines(img)
+    v = detect_vlines(img, min_pattern_support=0.0)
     assert v.n_segments == 2, v.length
     first_row_of_second = v.segment(1)[0][0]
     assert abs(first_row_of_second - 30) <= 1, first_row_of_second
@@ -611,7 +680,7 @@ def test_vline_weak_segment_amid_strong_stripe_edges_is_dropped_weak_stripes_alo
     img = np.repeat(30 + edge(10.3, 150) - edge(26.3, 150) + edge(42.3, 150) + edge(34.2, 20),
                     40, axis=0).astype(np.float32)
     cols = lambda v: [round(float(np.median(v.segment(s)[1])), 1) for s in range(v.n_segments)]
-    kw = dict(normalize=False)
+    kw = dict(normalize=False, min_pattern_support=0.0)  # nor is it a pattern of 16 px
     assert cols(detect_vlines(img, **kw)) == [10.3, 26.3, 42.3]
     assert cols(detect_vlines(img, min_relative_strength=0.0, **kw)) == [10.3, 26.3, 34.2, 42.3]
     # Stripe edges of 20 DN alone (dark clothing) are not weak: the test is relative.
@@ -622,7 +691,7 @@ def test_vline_weak_segment_amid_strong_stripe_edges_is_dropped_weak_stripes_alo
 def test_vline_split_leaves_a_smoothly_curved_edge_whole():
     rows = np.arange(60)
     col = 24.0 + 0.006 * (rows - 30.0) ** 2   # slope −0.36 … +0.35 columns per row
-    v = detect_vlines(_edge_image(col))
+    v = detect_vlines(_edge_image(col), min_pattern_support=0.0)  # one edge: no pattern
     assert v.n_segments == 1 and v.length[0] == 60
 
 
