@@ -108,7 +108,8 @@ from irdepth.errors import InputError
 from irdepth.hline import HEIGHT_PX, band_gap_px, band_mask, check_mask, to_float_frame
 from irdepth.types import HLine, VLines
 
-__all__ = ["edge_pixels", "stripe_envelopes", "link_edges", "detect_vlines", "SUBPIXEL_METHODS"]
+__all__ = ["edge_pixels", "stripe_envelopes", "link_edges", "detect_vlines", "pattern_support",
+           "SUBPIXEL_METHODS"]
 
 _ROWS_121 = np.array([[0.25], [0.5], [0.25]], np.float32)
 
@@ -1059,6 +1060,39 @@ def _pattern_args(min_pattern_support, period_px, pattern_tol, pattern_ratio, pa
     if not (math.isfinite(g) and g > 0):
         raise InputError(f"pattern_max_gap must be a positive number, got {pattern_max_gap!r}")
     return (v, per, tol, q, g) if v > 0 else None
+
+
+def pattern_support(vlines: VLines, *, period_px: float = STRENGTH_WINDOW_PX,
+                    pattern_tol: float = 0.15, pattern_ratio: float = 0.7,
+                    pattern_max_gap: float = 1.0) -> np.ndarray:
+    """Fraction of each segment's pixels that sit in the stripe pattern (the test of
+    ``detect_vlines(min_pattern_support=...)``, :func:`_pattern_support`), for segments detected
+    with ``min_pattern_support=0`` that are to be kept but marked (e.g. never identified, yet
+    seen by the identifier's consistency checks).
+
+    Parameters
+    ----------
+    vlines : VLines
+        All the segments of one frame (the neighbours in each row are read from them).
+    period_px, pattern_tol, pattern_ratio, pattern_max_gap : keyword-only
+        See :func:`link_edges` (defaults 16 px, 0.15, 0.7, 1).
+
+    Returns
+    -------
+    ndarray (S,) float64
+        In [0, 1]; ``detect_vlines`` drops the segments below ``min_pattern_support`` (0.2).
+
+    Raises
+    ------
+    InputError
+        Bad parameters.
+    """
+    pat = _pattern_args(1.0, period_px, pattern_tol, pattern_ratio, pattern_max_gap)
+    if vlines.n_segments == 0:
+        return np.zeros(0, np.float64)
+    return _pattern_support(np.asarray(vlines.row, np.int64), np.asarray(vlines.col_px, np.float64),
+                            np.asarray(vlines.polarity, np.int8)[vlines.segment_of_pixel],
+                            vlines.segment_of_pixel, *pat[1:])
 
 
 def _pattern_support(r, c, p, seg, period_px, tol, ratio, max_gap):

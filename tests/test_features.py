@@ -27,7 +27,8 @@ from irdepth.sim.render import SimParams
 from irdepth.sim.simulate import simulate
 from irdepth.silhouette import background_model, ir_silhouette
 from irdepth.types import HLine
-from irdepth.vlines import detect_vlines, edge_pixels, link_edges, stripe_envelopes
+from irdepth.vlines import (detect_vlines, edge_pixels, link_edges, pattern_support,
+                            stripe_envelopes)
 
 W, H = 320, 240
 
@@ -620,6 +621,13 @@ def test_vline_pattern_support_keeps_the_pattern_drops_a_lone_edge_mirror_symmet
     assert med(detect_vlines(img, min_pattern_support=0.0, **kw)) == \
         sorted(pattern + [mirror(80.4)])
     assert med(detect_vlines(img, **kw)) == pattern
+    # The same test as a per-segment figure, for segments that are kept and marked.
+    allv = detect_vlines(img, min_pattern_support=0.0, **kw)
+    sup = pattern_support(allv)
+    lone = [k for k in range(allv.n_segments)
+            if abs(np.median(allv.segment(k)[1]) - mirror(80.4)) < 0.5]
+    assert len(lone) == 1 and sup[lone[0]] == 0.0
+    assert np.all(np.delete(sup, lone) == 1.0)
     # The pattern compressed to 10 px (a slanted surface): kept by the even spacing.
     img = _pattern_image(80.4, period=10, x0=20.3, flip=flip)
     assert med(detect_vlines(img, **kw)) == sorted(mirror(20.3 + 5 * k) for k in range(6))
