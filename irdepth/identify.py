@@ -2193,6 +2193,19 @@ def _agrees1(check, i, alpha, lim):
     return (not known) or d <= lim
 
 
+
+@numba.njit(cache=True, nogil=True)
+def _discontinuous(vx_me, alpha_me, vx_n, alpha_n, sx, s_min, lim):
+    """Counting's depth-continuity test for one line and the neighbour it was counted from:
+    their depths beside each other differ by more than ``lim`` plane steps' depth change (the
+    same operations as :meth:`Identifier._count`'s NumPy code)."""
+    z_me = sx / (vx_me + alpha_me)
+    z_n = sx / (vx_n + alpha_n)
+    dz_step = z_n * z_n * s_min / np.abs(sx)
+    bad = not (np.abs(z_me - z_n) <= lim * dz_step)
+    bad = bad and z_n > 0
+    return bad or not (z_me > 0)
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _count_kernel(alpha, method, hops, pol, l_n, left, right, lp, rp, gap, gap_sd, vx_left,
                   vx_right, step_pos, step_neg, s_min, period, spacing, sx, use_cat, c_pos, c_neg,
@@ -2286,24 +2299,12 @@ def _count_kernel(alpha, method, hops, pol, l_n, left, right, lp, rp, gap, gap_s
             # Depth continuity with the neighbour(s) used.
             if np.isfinite(c) and okA:
                 q = lp[i] if lp[i] >= 0 else 0
-                z_me = sx / (vx_right[q] + c)
-                z_n = sx / (vx_left[q] + alpha[A])
-                dz_step = z_n * z_n * s_min / np.abs(sx)
-                bad = not (np.abs(z_me - z_n) <= lim_cont * dz_step)
-                bad = bad and z_n > 0
-                bad = bad or not (z_me > 0)
-                if bad:
+                if _discontinuous(vx_right[q], c, vx_left[q], alpha[A], sx, s_min, lim_cont):
                     c = np.nan
                     refused = True
             if np.isfinite(c) and okB:
                 q = rp[i] if rp[i] >= 0 else 0
-                z_me = sx / (vx_left[q] + c)
-                z_n = sx / (vx_right[q] + alpha[B])
-                dz_step = z_n * z_n * s_min / np.abs(sx)
-                bad = not (np.abs(z_me - z_n) <= lim_cont * dz_step)
-                bad = bad and z_n > 0
-                bad = bad or not (z_me > 0)
-                if bad:
+                if _discontinuous(vx_left[q], c, vx_right[q], alpha[B], sx, s_min, lim_cont):
                     c = np.nan
                     refused = True
             if use_check and np.isfinite(c):

@@ -195,6 +195,19 @@ def _running_max(x, n, r, out, buf_g, buf_h):
         out[j] = max(buf_h[j], buf_g[j + 2 * r])
 
 
+@numba.njit(cache=True, nogil=True)
+def _inside_span(inside, row):
+    """First and last column of a row's inside pixels; (W, −1) if it has none."""
+    W = inside.shape[1]
+    j0 = W
+    j1 = -1
+    for j in range(W):
+        if inside[row, j]:
+            j0 = min(j0, j)
+            j1 = j
+    return j0, j1
+
+
 @numba.njit(cache=True, nogil=True, fastmath=True)
 def _envelope_kernel(sm, inside, r, rs):
     """Bright and dark envelopes (:func:`stripe_envelopes`): per row, over the span of the
@@ -213,12 +226,7 @@ def _envelope_kernel(sm, inside, r, rs):
     cs = np.empty(W + 1, np.float64)
     cm = np.empty(W + 1, np.int64)
     for row in range(H):
-        j0 = W
-        j1 = -1
-        for j in range(W):
-            if inside[row, j]:
-                j0 = min(j0, j)
-                j1 = j
+        j0, j1 = _inside_span(inside, row)
         if j1 < 0:
             continue
         n = j1 - j0 + 1
@@ -413,12 +421,7 @@ def _edge_kernel(img, threshold, gaussian, inside, bright, dark, span, normalize
     gn = np.empty(max(W - 1, 1), np.float32)
     for r in range(H):
         # Only the span of the row that holds inside pixels (and three columns more each side).
-        j0 = W
-        j1 = -1
-        for j in range(W):
-            if inside[r, j]:
-                j0 = min(j0, j)
-                j1 = j
+        j0, j1 = _inside_span(inside, r)
         if j1 < 0:
             continue
         j0 = max(j0 - 3, 0)
