@@ -196,6 +196,22 @@ def _running_max(x, n, r, out, buf_g, buf_h):
 
 
 @numba.njit(cache=True, nogil=True)
+def _vertex(m0, m1, m2, gaussian, floor):
+    """Sub-pixel offset (−0.5..0.5) of a peak m1 between m0 and m2: the vertex of the parabola
+    through the three values, or through their logarithms (floored at ``floor``) for a
+    Gaussian peak."""
+    if gaussian:
+        l0 = math.log(max(m0, floor))
+        l1 = math.log(max(m1, floor))
+        l2 = math.log(max(m2, floor))
+    else:
+        l0, l1, l2 = m0, m1, m2
+    den = l0 - 2.0 * l1 + l2
+    off = 0.5 * (l0 - l2) / den if den < 0 else 0.0
+    return min(max(off, -0.5), 0.5)
+
+
+@numba.njit(cache=True, nogil=True)
 def _inside_span(inside, row):
     """First and last column of a row's inside pixels; (W, −1) if it has none."""
     W = inside.shape[1]
@@ -460,15 +476,7 @@ def _edge_kernel(img, threshold, gaussian, inside, bright, dark, span, normalize
                     continue
                 if inside[r, c] == 0 and inside[r, c + 1] == 0:
                     continue
-                if gaussian:
-                    l0 = math.log(max(v0, 1e-4))
-                    l1 = math.log(max(v1, 1e-4))
-                    l2 = math.log(max(v2, 1e-4))
-                else:
-                    l0, l1, l2 = v0, v1, v2
-                den = l0 - 2.0 * l1 + l2
-                off = 0.5 * (l0 - l2) / den if den < 0 else 0.0
-                off = min(max(off, -0.5), 0.5)
+                off = _vertex(v0, v1, v2, gaussian, 1e-4)
             else:
                 if not m1 > mag[c - 1]:
                     continue
@@ -493,15 +501,7 @@ def _edge_kernel(img, threshold, gaussian, inside, bright, dark, span, normalize
                 if e > c:
                     off = 0.5 * (e - c)
                 else:
-                    if gaussian:
-                        l0 = math.log(max(m0, 1e-3))
-                        l1 = math.log(max(m1, 1e-3))
-                        l2 = math.log(max(m2, 1e-3))
-                    else:
-                        l0, l1, l2 = m0, m1, m2
-                    den = l0 - 2.0 * l1 + l2
-                    off = 0.5 * (l0 - l2) / den if den < 0 else 0.0
-                    off = min(max(off, -0.5), 0.5)
+                    off = _vertex(m0, m1, m2, gaussian, 1e-3)
             col = c + 0.5 + off
             ci = min(max(int(np.rint(col)), 0), W - 1)
             if inside[r, ci] == 0:
