@@ -35,6 +35,7 @@ import numpy as np
 from irdepth.evaluate import line_depth_metrics
 from irdepth.hplane import hline_depth_m
 from irdepth.identify import IdentifyConfig, frame_counts, identify_sequence, line_depth_m
+from irdepth.pipeline import recording_features
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
 from irdepth.sim.oracle import OracleNoise, oracle_frame
@@ -72,31 +73,6 @@ def ensure_recording(path: Path, scene: str, width: int, height: int, seconds: f
 def oracle_features(rec: Recording, noise: OracleNoise) -> list:
     vp, bt = rec.gt_vplanes(), rec.gt_hplane()
     return [(i,) + oracle_frame(rec, i, noise=noise, vplanes=vp, betas=bt) for i in range(rec.n_ir)]
-
-
-def real_features(rec: Recording, *, live: bool = False) -> list:
-    """The real detectors, as the pipeline runs them (offline: XOR with the previous and the
-    next frame's responses; live: with the two previous frames')."""
-    from irdepth.hline import hline_candidates, locate_hline
-    from irdepth.silhouette import background_model, ir_silhouette
-    from irdepth.vlines import detect_vlines
-
-    bg = background_model(rec.background_ir())
-    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
-    cands = [hline_candidates(f) for f in frames]
-    n = len(frames)
-    out = []
-    for i in range(n):
-        nb = [j for j in ((i - 1, i - 2) if live else (i - 1, i + 1)) if 0 <= j < n]
-        if not live and len(nb) < 2:
-            nb = [j for j in (i - 1, i + 1, i + 2, i - 2) if 0 <= j < n][:2]
-        mask, resp = cands[i]
-        hl = locate_hline(resp, mask, prev_response=cands[nb[0]][1] if nb else None,
-                          next_response=cands[nb[1]][1] if len(nb) > 1 else None)
-        sil = ir_silhouette(frames[i], bg, hline=hl)
-        vl = detect_vlines(frames[i], sil, hline=hl)
-        out.append((i, hl, vl, sil))
-    return out
 
 
 class Truth:
@@ -208,13 +184,13 @@ def main(argv=None) -> int:
             if source == "oracle":
                 feats = oracle_features(rec, noise)
             elif source == "real":
-                feats = real_features(rec)
+                feats = recording_features(rec)
             else:
                 raise SystemExit(f"--features: unknown source {source!r}")
             rows = []
             for name, kw in variants:
                 if source == "real" and kw.get("causal"):
-                    f_use = real_features(rec, live=True)
+                    f_use = recording_features(rec, live=True)
                 else:
                     f_use = feats
                 rows.append((name, run(f_use, rec.rig, truth, kw)))

@@ -73,14 +73,10 @@ class Variant:
 
 # -- rigs unlike the simulator's default (RECORDING.md allows them) ---------------------------
 
-def _rotation(ax_deg: float, ay_deg: float, az_deg: float) -> tuple:
-    import numpy as np
+def _rotation(x_deg: float, y_deg: float, z_deg: float) -> tuple:
+    from irdepth.rig import rotation_deg  # imported late, like the rest of the package here
 
-    ax, ay, az = np.radians([ax_deg, ay_deg, az_deg])
-    rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
-    ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
-    rz = np.array([[np.cos(az), -np.sin(az), 0], [np.sin(az), np.cos(az), 0], [0, 0, 1]])
-    return tuple(tuple(float(x) for x in r) for r in rz @ ry @ rx)
+    return rotation_deg(x_deg, y_deg, z_deg)
 
 
 def _vis_size(rig, w: int, h: int):

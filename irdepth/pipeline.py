@@ -247,6 +247,29 @@ class _Behind:
             self.t.join()
 
 
+def recording_features(rec: Recording, *, live: bool = False) -> list[tuple]:
+    """The IR features of every frame of a recording with the detectors' default settings, for
+    measurement: ``(i, hline, vlines, silhouette)`` per frame, the H-line cleaned with the
+    frames :func:`reconstruct` pairs it with (offline the previous and the next frame, the two
+    nearest at the ends; ``live``: the two previous). Holds every frame in memory: for short
+    captures (tests, benchmarks), not for streaming."""
+    bg = background_model(rec.background_ir())
+    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
+    cands = [hline_candidates(f) for f in frames]
+    n = len(frames)
+    out = []
+    for i in range(n):
+        nb = [j for j in ((i - 1, i - 2) if live else (i - 1, i + 1)) if 0 <= j < n]
+        if not live and len(nb) < 2:
+            nb = [j for j in (i - 1, i + 1, i + 2, i - 2) if 0 <= j < n][:2]
+        mask, resp = cands[i]
+        hl = locate_hline(resp, mask, prev_response=cands[nb[0]][1] if nb else None,
+                          next_response=cands[nb[1]][1] if len(nb) > 1 else None)
+        sil = ir_silhouette(frames[i], bg, hline=hl)
+        out.append((i, hl, detect_vlines(frames[i], sil, hline=hl), sil))
+    return out
+
+
 def _check_config(config: ReconstructConfig) -> None:
     """One-line InputError for a setting no stage can use."""
     def bad(name, why):

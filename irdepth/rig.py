@@ -587,6 +587,16 @@ def save_rig(rig: Rig, path: str | Path) -> None:
     tmp.replace(path)
 
 
+def rotation_deg(x_deg: float, y_deg: float, z_deg: float) -> tuple[tuple[float, ...], ...]:
+    """The rotation R = Rz · Ry · Rx of the given angles about the IR camera's axes, in degrees,
+    as ``vis_camera.rotation`` holds it (rows of a 3×3 matrix)."""
+    ax, ay, az = np.radians([x_deg, y_deg, z_deg])
+    rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
+    ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
+    rz = np.array([[np.cos(az), -np.sin(az), 0], [np.sin(az), np.cos(az), 0], [0, 0, 1]])
+    return tuple(tuple(float(x) for x in row) for row in rz @ ry @ rx)
+
+
 def default_rig(width_px: int = 640, height_px: int = 480) -> Rig:
     """A paper-like rig (RECORDING.md's example), scaled to the given image size.
 

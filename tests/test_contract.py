@@ -28,20 +28,12 @@ from irdepth.hline import to_float_frame
 from irdepth.output import OutputWriter, ReconstructionReader
 from irdepth.pipeline import ReconstructConfig, reconstruct
 from irdepth.recording import Recording, RecordingWarning
-from irdepth.rig import Timing, default_rig, load_rig, rig_from_dict, rig_to_dict
+from irdepth.rig import Timing, default_rig, load_rig, rig_from_dict, rig_to_dict, rotation_deg
 from irdepth.sim.simulate import simulate
 
 W, H = 320, 240
 N_IR = 19                       # odd: not a multiple of vis_every
 VIS_W, VIS_H = 400, 300         # 1.25 × the IR size
-
-
-def _rotation(ax_deg: float, ay_deg: float, az_deg: float) -> tuple:
-    ax, ay, az = np.radians([ax_deg, ay_deg, az_deg])
-    rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
-    ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
-    rz = np.array([[np.cos(az), -np.sin(az), 0], [np.sin(az), np.cos(az), 0], [0, 0, 1]])
-    return tuple(tuple(float(x) for x in r) for r in rz @ ry @ rx)
 
 
 def third_party_rig():
@@ -51,7 +43,7 @@ def third_party_rig():
     vis = dataclasses.replace(
         rig.vis_camera, width_px=VIS_W, height_px=VIS_H, fx_px=600.0 * s, fy_px=600.0 * s,
         cx_px=(VIS_W - 1) / 2.0 + 3.0, cy_px=(VIS_H - 1) / 2.0 - 2.0,
-        distortion=(0.08, -0.02, 0.0, 0.0, 0.0), rotation=_rotation(1.5, -3.0, 2.0),
+        distortion=(0.08, -0.02, 0.0, 0.0, 0.0), rotation=rotation_deg(1.5, -3.0, 2.0),
         translation_m=(0.12, 0.01, -0.01))
     return rig.replace(vis_camera=vis, timing=Timing(vis_every=2, vis_offset=1))
 

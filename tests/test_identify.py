@@ -16,6 +16,7 @@ from irdepth.evaluate import line_depth_metrics
 from irdepth.hplane import SweepTracker, fit_sweep, hline_depth_m, strip_beta
 from irdepth.identify import (FrameLines, Identifier, IdentifyConfig, frame_counts,
                               identify_sequence, line_depth_m, sparse_depth_image)
+from irdepth.pipeline import recording_features
 from irdepth.recording import Recording
 from irdepth.rig import ReferenceStrip, StripeLight, default_rig
 from irdepth.sim.lights import Sweep
@@ -448,27 +449,6 @@ def test_input_errors_name_the_problem():
 # Lines that leave their stripe edge (IdentifyConfig.cut_off_plane)
 # ----------------------------------------------------------------------------------------------
 
-def _real_features(rec):
-    """The real detectors' features of every frame (as bench/bench_identify.py runs them)."""
-    from irdepth.hline import hline_candidates, locate_hline
-    from irdepth.silhouette import background_model, ir_silhouette
-    from irdepth.vlines import detect_vlines
-
-    bg = background_model(rec.background_ir())
-    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
-    cands = [hline_candidates(f) for f in frames]
-    out = []
-    for i, f in enumerate(frames):
-        nb = [j for j in (i - 1, i + 1) if 0 <= j < len(frames)]
-        if len(nb) < 2:
-            nb = [j for j in (i - 1, i + 1, i + 2, i - 2) if 0 <= j < len(frames)][:2]
-        mask, resp = cands[i]
-        hl = locate_hline(resp, mask, prev_response=cands[nb[0]][1], next_response=cands[nb[1]][1])
-        sil = ir_silhouette(f, bg, hline=hl)
-        out.append((i, hl, detect_vlines(f, sil, hline=hl), sil))
-    return out
-
-
 def _bend(vl: VLines, seg: int, rows: int, shift_px: float) -> VLines:
     """A copy of ``vl`` whose segment ``seg`` runs off its edge: its last ``rows`` pixels drift
     sideways linearly up to ``shift_px`` (as a line that ran on along an outline)."""
@@ -522,7 +502,7 @@ def test_rows_that_leave_the_edge_are_cut_off_and_the_rest_keeps_its_plane(objec
 
 @pytest.fixture(scope="module")
 def objects_real(objects):
-    return _real_features(objects)
+    return recording_features(objects)
 
 
 def test_cut_takes_gross_errors_of_real_features_for_few_correct_pixels(objects, objects_real):

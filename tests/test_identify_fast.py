@@ -15,6 +15,7 @@ import pytest
 
 import irdepth.identify as identify
 from irdepth.identify import Identifier, IdentifyConfig, PlaneCatalogue, identify_sequence
+from irdepth.pipeline import recording_features
 from irdepth.recording import Recording
 from irdepth.rig import ReferenceStrip, StripeLight, default_rig
 from irdepth.sim.simulate import simulate
@@ -23,34 +24,11 @@ from irdepth.types import METHOD_COUNTING, METHOD_INTER_BACKWARD, METHOD_INTER_F
 W, H = 320, 240
 
 
-def _real_features(rec: Recording) -> list:
-    """The real detectors, as the offline pipeline runs them (H-line XOR with the previous and
-    the next frame's responses)."""
-    from irdepth.hline import hline_candidates, locate_hline
-    from irdepth.silhouette import background_model, ir_silhouette
-    from irdepth.vlines import detect_vlines
-
-    bg = background_model(rec.background_ir())
-    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
-    cands = [hline_candidates(f) for f in frames]
-    n = len(frames)
-    out = []
-    for i in range(n):
-        nb = [j for j in (i - 1, i + 1) if 0 <= j < n]
-        if len(nb) < 2:
-            nb = [j for j in (i - 1, i + 1, i + 2, i - 2) if 0 <= j < n][:2]
-        mask, resp = cands[i]
-        hl = locate_hline(resp, mask, prev_response=cands[nb[0]][1], next_response=cands[nb[1]][1])
-        sil = ir_silhouette(frames[i], bg, hline=hl)
-        out.append((i, hl, detect_vlines(frames[i], sil, hline=hl), sil))
-    return out
-
-
 @pytest.fixture(scope="module")
 def occlude(tmp_path_factory):
     path = tmp_path_factory.mktemp("fast") / "occlude"
     simulate(path, scene="occlude", n_frames=20, rig=default_rig(W, H), seed=0, overwrite=True)
-    return _real_features(Recording(path)), Recording(path).rig
+    return recording_features(Recording(path)), Recording(path).rig
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +39,7 @@ def mirrored(tmp_path_factory):
                                                      plane=rig.reference_strip.plane))
     path = tmp_path_factory.mktemp("fast") / "mirrored"
     simulate(path, scene="objects", n_frames=20, rig=rig, seed=4, overwrite=True)
-    return _real_features(Recording(path)), Recording(path).rig
+    return recording_features(Recording(path)), Recording(path).rig
 
 
 def _run(features, rig, cfg, fast: bool, monkeypatch):

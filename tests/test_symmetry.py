@@ -33,18 +33,16 @@ import numpy as np
 import pytest
 
 from irdepth import evaluate as ev
-from irdepth.hline import hline_candidates, locate_hline
 from irdepth.identify import IdentifyConfig, identify_sequence
 from irdepth.output import OutputWriter, ReconstructionReader
-from irdepth.pipeline import ReconstructConfig, reconstruct
+from irdepth.pipeline import ReconstructConfig, reconstruct, recording_features
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
-from irdepth.silhouette import background_model, ir_silhouette
 from irdepth.sim.mirror import mirror_recording, mirror_rig
 from irdepth.sim.oracle import oracle_frame
 from irdepth.sim.simulate import simulate
 from irdepth.types import HLine, VLines
-from irdepth.vlines import detect_vlines, edge_pixels
+from irdepth.vlines import edge_pixels
 
 W, H = 320, 240
 N_FRAMES = 16
@@ -72,25 +70,9 @@ def recs(tmp_path_factory):
     return Recording(d / "orig"), Recording(d / "mirror")
 
 
-def _features(rec: Recording) -> list:
-    """The detectors as the offline pipeline runs them: (i, hline, vlines, silhouette)."""
-    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
-    bg = background_model(rec.background_ir())
-    cands = [hline_candidates(f) for f in frames]
-    n = len(frames)
-    out = []
-    for i in range(n):
-        p, q = (i - 1, i + 1) if 0 < i < n - 1 else ((1, 2) if i == 0 else (n - 2, n - 3))
-        h = locate_hline(cands[i][1], cands[i][0], prev_response=cands[p][1],
-                         next_response=cands[q][1])
-        s = ir_silhouette(frames[i], bg, hline=h)
-        out.append((i, h, detect_vlines(frames[i], s, hline=h), s))
-    return out
-
-
 @pytest.fixture(scope="module")
 def feats(recs):
-    return _features(recs[0]), _features(recs[1])
+    return recording_features(recs[0]), recording_features(recs[1])
 
 
 def _mirror_vlines(v: VLines, width: int) -> tuple[VLines, np.ndarray]:
@@ -277,7 +259,7 @@ def walk640_left(tmp_path_factory):
     d = tmp_path_factory.mktemp("symmetry_left")
     simulate(d / "rec", scene="walk", n_frames=16, rig=rig, seed=0, overwrite=True)
     rec = Recording(d / "rec")
-    return rec, _features(rec)
+    return rec, recording_features(rec)
 
 
 def test_identification_of_mirrored_features_is_mirrored(walk640_left):
