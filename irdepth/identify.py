@@ -180,6 +180,20 @@ class IdentifyConfig:
     sets it from the band height it measures)."""
     bridge_col_px: float = 1.0
     """…if the lower piece starts within this many columns of the upper piece's extrapolation."""
+    rejoin_col_px: float | None = 0.5
+    """V-line pieces of one polarity in consecutive rows, in one silhouette region, are one line
+    for the identification where each piece's end, continued along its own slope, meets the
+    other's within this many columns (the mean of the two misses); None: off. The V-line
+    detector splits a segment where its column kinks, so that a stripe edge that runs on into
+    an outline or a shadow border does not give the rest one plane; on a curved limb it also
+    splits true edges, and the pieces, each short, were identified only in part. On the
+    simulated walk (2 s, 640×480) 99.6 % of such pairs within 0.3 px and 98.7 % within
+    0.3–0.6 px lie on one stripe edge's plane, against 97.7 % at 0.6–1 px. Measured
+    (identification on the detected features of 2 s captures; identified / gross / identified
+    and not gross): walk 0.744 / 2.21 % / 0.727 → 0.798 / 2.33 % / 0.779, walk with the light on
+    the left 0.717 / 2.17 % / 0.702 → 0.738 / 2.46 % / 0.720, objects 0.956 / 0.26 % / 0.954 →
+    0.962 / 0.34 % / 0.958; at 1.0 px (and 2 rows apart): walk 0.809 / 3.09 % / 0.784, objects
+    0.966 / 0.38 %; up to 4 rows apart at 0.5 px: walk 0.804 / 2.44 %, objects 0.963 / 0.44 %."""
 
     # -- inter-frame ----------------------------------------------------------------------------
     link_max_shift: float = 0.3
@@ -933,13 +947,16 @@ class _Frame:
         hrow = hl.row_px[np.clip(np.round(c1).astype(np.int64), 0, W - 1)]
         gap = r0[None, :] - r1[:, None]                                       # (upper, lower)
         ok = (gap > 1) & (gap <= cfg.bridge_gap_px + 1)
-        ok &= vl.polarity[:, None] == vl.polarity[None, :]
-        ok &= lab_end[:, None] == lab_beg[None, :]
         ok &= np.isfinite(hrow)[:, None] & (hrow[:, None] >= r1[:, None] - 1) & (hrow[:, None] <= r0[None, :] + 1)
         pred = c1[:, None] + slope_end[:, None] * gap
         pred2 = c0[None, :] - slope_beg[None, :] * gap
         err = 0.5 * (np.abs(pred - c0[None, :]) + np.abs(pred2 - c1[:, None]))
         ok &= err <= cfg.bridge_col_px + 0.05 * gap
+        if cfg.rejoin_col_px is not None:
+            # Pieces in consecutive rows: the V-line splitter cut a smooth edge at a kink.
+            ok |= (gap == 1) & (err <= cfg.rejoin_col_px)
+        ok &= vl.polarity[:, None] == vl.polarity[None, :]
+        ok &= lab_end[:, None] == lab_beg[None, :]
         if not ok.any():
             return parent
         err = np.where(ok, err, np.inf)
