@@ -316,6 +316,14 @@ class IdentifyConfig:
     unique_planes: bool = True
     """Refuse one of two lines of the same α side by side in the same rows (see
     ``Identifier._unique``)."""
+    unique_min_shared: float = 0.5
+    """…where the rows they share are at least this fraction of the shorter line's rows. One
+    plane does light two surfaces in one row where one occludes the other: a limb's edge above
+    the knee and the shin's below meet end to end, a few rows side by side, columns apart. 0:
+    any two shared rows (as before). Measured (identification on the detected features of 2 s
+    captures; identified / gross / identified and not gross): walk 0.798 / 2.33 % / 0.779 →
+    0.809 / 2.35 % / 0.790, light on the left 0.738 / 2.46 % / 0.720 → 0.744 / 2.48 % / 0.726,
+    objects unchanged (0.962 / 0.34 %); 0.3: walk 0.787 correct, 0.8: 0.791."""
 
     # -- plane catalogue ------------------------------------------------------------------------
     cat_join: float = 0.3
@@ -1518,7 +1526,8 @@ class Identifier:
         drop = np.zeros(f.n_lines, bool)
         if _FAST:  # the same, compiled (_unique_kernel)
             _unique_kernel(o, a, float(0.3 * g), f.l_pol, f.l_label, f.l_rmin, f.l_rmax, f.l_col,
-                           float(near_px), f.method, f.hops, f.l_n, METHOD_INTRA, drop)
+                           float(near_px), f.method, f.hops, f.l_n, METHOD_INTRA,
+                           float(self.cfg.unique_min_shared), drop)
             if drop.any():
                 f.alpha[drop] = np.nan
                 f.method[drop] = METHOD_NONE
@@ -1535,7 +1544,10 @@ class Identifier:
             i, j = o[:-k], o[k:]
             same = close & (f.l_pol[i] == f.l_pol[j])
             same &= f.l_label[i] == f.l_label[j]
-            same &= (np.minimum(f.l_rmax[i], f.l_rmax[j]) - np.maximum(f.l_rmin[i], f.l_rmin[j])) >= 2
+            shared = np.minimum(f.l_rmax[i], f.l_rmax[j]) - np.maximum(f.l_rmin[i], f.l_rmin[j])
+            same &= shared >= 2
+            shorter = np.minimum(f.l_rmax[i] - f.l_rmin[i], f.l_rmax[j] - f.l_rmin[j]) + 1
+            same &= ~(shared < self.cfg.unique_min_shared * shorter)
             same &= np.abs(f.l_col[i] - f.l_col[j]) < near_px
             for x, y in zip(i[same], j[same]):
                 kx = (f.method[x] == METHOD_INTRA, -f.hops[x], f.l_n[x])
@@ -2469,7 +2481,7 @@ def _propagate_kernel(p_idx, c_idx, score, valid, count, parent_alpha, parent_ho
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _unique_kernel(o, a, thr, pol, label, rmin, rmax, col, near_px, method, hops, n_rows, m_intra,
-                   drop):
+                   min_shared, drop):
     """The pairs loop of :meth:`Identifier._unique`: lines ``o`` sorted by their α ``a``; sets
     ``drop`` (L,) bool. Every pair whose α differ by at most ``thr`` is visited (α sorted: the
     pairs of one line end at the first that differs more)."""
@@ -2482,7 +2494,8 @@ def _unique_kernel(o, a, thr, pol, label, rmin, rmax, col, near_px, method, hops
             y = o[j]
             if pol[x] != pol[y] or label[x] != label[y]:
                 continue
-            if min(rmax[x], rmax[y]) - max(rmin[x], rmin[y]) < 2:
+            shared = min(rmax[x], rmax[y]) - max(rmin[x], rmin[y])
+            if shared < 2 or shared < min_shared * (min(rmax[x] - rmin[x], rmax[y] - rmin[y]) + 1):
                 continue
             if not (np.abs(col[x] - col[y]) < near_px):
                 continue
