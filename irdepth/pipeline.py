@@ -671,6 +671,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     summary = dict(
         irdepth_version=__version__, recording=str(rec.path), complete=True,
         ir_frames=[start, stop], n_ir=n_ir, n_vis=n_vis_done, causal=config.causal,
+        lag_frames=ident.lag,
         config=dataclasses.asdict(config), laser_height_px=laser_h,
         laser_height_measured=laser_h_measured, capture=tune, seconds=elapsed, ir_fps=n_ir / elapsed if elapsed > 0 else None,
         stage_ms_per_ir_frame={k: v / n_ir for k, v in timer.ms.items()},

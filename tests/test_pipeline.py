@@ -71,6 +71,21 @@ def test_causal_mode_writes_every_frame(rec_path, tmp_path):
     assert len(list((tmp_path / "c" / "depth").glob("*.png"))) == Recording(rec_path).n_vis
 
 
+def test_live_with_a_short_delay_keeps_most_of_the_offline_identification(rec_path, offline, tmp_path):
+    # Measured on this capture (objects, 320x240, 24 frames): identified 0.954 offline (lag 15),
+    # 0.944 with a 3-frame delay, 0.847 causal; gross 2.1-2.2 % in all three.
+    assert cli_main(["reconstruct", str(rec_path), "-o", str(tmp_path / "d"), "--lag-frames", "3", "-q"]) == 0
+    s = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert s["lag_frames"] == 3 and offline[1]["lag_frames"] > 3
+    rec = Recording(rec_path)
+    delayed = evaluate_sequence(ReconstructionReader(tmp_path / "d"), rec)["lines"]
+    full = evaluate_sequence(ReconstructionReader(offline[0]), rec)["lines"]
+    assert delayed["identified_fraction"] >= 0.92
+    assert delayed["identified_fraction"] >= full["identified_fraction"] - 0.03
+    assert delayed["gross_fraction"] <= 0.03
+    assert cli_main(["reconstruct", str(rec_path), "-o", str(tmp_path / "e"), "--lag-frames", "-1", "-q"]) == 2
+
+
 def test_frame_range(rec_path, tmp_path):
     assert cli_main(["reconstruct", str(rec_path), "-o", str(tmp_path / "r"), "--frames", "6:13", "-q"]) == 0
     s = json.loads((tmp_path / "r" / "summary.json").read_text())

@@ -18,6 +18,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--rig", default=None, help="use this rig.toml instead of the recording's (e.g. a calibrated one)")
     p.add_argument("--frames", default=None, help="IR frame range A:B (Python slice, B exclusive)")
     p.add_argument("--causal", action="store_true", help="live mode: use only past frames")
+    p.add_argument("--lag-frames", type=int, default=None, metavar="N",
+                   help="live with a delay: a frame is final once N later IR frames are seen "
+                        "(default: one sweep period, about 15; ignored with --causal)")
     p.add_argument("--densify", default=None, help="interpolator (guided, membrane, rowwise; default guided)")
     p.add_argument("--keep-shadow", action="store_true", help="do not remove the cast shadow from the VIS silhouette")
     p.add_argument("--no-catalogue", action="store_true", help="switch off the learned V-plane catalogue")
@@ -62,6 +65,10 @@ def config_from_args(args):
         changes["catalogue"] = False
     if args.no_sweep_prediction and hasattr(ic, "sweep_prediction"):
         changes["sweep_prediction"] = False
+    if args.lag_frames is not None:
+        if args.lag_frames < 0:
+            raise InputError(f"--lag-frames: must be 0 or more, got {args.lag_frames}")
+        changes["lag_frames"] = args.lag_frames
     ic = dataclasses.replace(ic, **changes)
     if args.densify is not None:
         from irdepth.densify import DENSIFY_METHODS as INTERPOLATORS
