@@ -630,3 +630,46 @@ def test_weak_and_cover_options_are_checked():
         IdentifyConfig(link_cover=1.5)
     with pytest.raises(InputError, match="IdentifyConfig.cross_weak_margin_px"):
         IdentifyConfig(cross_weak_margin_px=-1.0)
+
+
+def test_pieces_cut_at_a_kink_are_one_line_and_a_jump_keeps_them_apart():
+    """``rejoin_col_px``: two pieces of one polarity in consecutive rows whose ends, continued
+    along their own slopes, meet within 0.5 px (a smooth edge the V-line splitter cut at a
+    kink) are one line; 1.5 px apart (two edges that met) they stay two; so do pieces of the
+    two polarities, and with the option off."""
+    from dataclasses import replace
+
+    from irdepth.identify import _Frame
+    rig = default_rig(W, H)
+    sil = np.zeros((H, W), bool)
+    sil[20:200, 20:300] = True
+    hl = HLine(row_px=np.full(W, np.nan))
+
+    def lines(offset_px, pol_b=1, rejoin=0.5):
+        ra, rb = np.arange(50, 81), np.arange(81, 111)
+        ca = np.full(len(ra), 100.0)
+        cb = 100.0 + offset_px + 0.15 * np.arange(len(rb))          # a kink: the slope changes
+        vl = VLines(row=np.r_[ra, rb].astype(np.int32), col_px=np.r_[ca, cb],
+                    start=np.array([0, len(ra), len(ra) + len(rb)], np.int64),
+                    polarity=np.array([1, pol_b], np.int8))
+        cfg = replace(IdentifyConfig(rejoin_col_px=rejoin), bridge_gap_px=12)
+        return _Frame(0, hl, vl, sil, rig, cfg).n_lines
+
+    assert lines(0.15) == 1
+    assert lines(1.5) == 2
+    assert lines(0.15, pol_b=-1) == 2
+    assert lines(0.15, rejoin=None) == 2
+
+
+def test_rejoined_pieces_gain_correct_pixels_on_real_features(objects, objects_real):
+    """Real features of the objects (320×240, 24 frames): ``rejoin_col_px`` adds correct
+    (identified, not gross) pixels and fewer gross pixels than correct ones (measured: correct
+    12,205 → 12,397, gross 258 → 387). (At 640×480, 2 s,
+    see IdentifyConfig.rejoin_col_px: walk 0.727 → 0.779 correct, objects 0.954 → 0.958.)"""
+    on = _line_metrics(objects, identify_sequence(objects.rig, objects_real, IdentifyConfig()))
+    off = _line_metrics(objects, identify_sequence(objects.rig, objects_real,
+                                                   IdentifyConfig(rejoin_col_px=None)))
+    correct = lambda m: m["n_identified"] * (1.0 - m["gross_fraction"])
+    gross = lambda m: m["n_identified"] * m["gross_fraction"]
+    assert correct(on) >= correct(off)
+    assert gross(on) - gross(off) <= max(correct(on) - correct(off), 0.0)
