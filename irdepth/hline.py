@@ -209,7 +209,7 @@ def hline_response(frame, *, height_px: float = HEIGHT_PX, side_px: float | None
     s = _check_positive("side_px", side_px if side_px is not None else 0.5 * h, minimum=0.0)
     g = _check_nonnegative("gap_px", gap_px)
     k = _check_nonnegative("asymmetry", asymmetry)
-    return _band_kernel(img, h, s, g, k, k)[0]
+    return _band_kernel1(img, img, img, 0, h, s, g, k)[0]
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
@@ -278,10 +278,102 @@ def _band_kernel(img, h, s, g, k, k2):
     return out, out2
 
 
-def _smooth_rows(r: np.ndarray, sigma_px: float) -> np.ndarray:
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _band_kernel1(img, o0, o1, n_other, h, s, g, k):
+    """The response of :func:`_band_kernel` for one weight ``k`` (the same values), of the
+    frame ``img`` less what stays put in ``n_other`` other frames (0: the frame itself; 1: less
+    ``o0``; 2: less the per-pixel minimum of ``o0`` and ``o1``, :func:`static_response`).
+
+    Returns (response, image): two (H, W) float32 arrays, the second the image whose response
+    was taken (the residual, or ``img`` itself when ``n_other`` is 0).
+    """
+    H, W = img.shape
+    if n_other == 0:
+        res = img
+    else:
+        res = np.empty((H, W), np.float32)
+        for r in range(H):
+            a = img[r]
+            b = o0[r]
+            c = o1[r]
+            d = res[r]
+            if n_other == 1:
+                for j in range(W):
+                    d[j] = a[j] - b[j]
+            else:
+                for j in range(W):
+                    d[j] = a[j] - min(b[j], c[j])
+    p = int(math.ceil(0.5 * h + g + s)) + 2
+    P = np.empty((H + 2 * p + 1, W), np.float32)
+    P[0, :] = 0.0
+    for t in range(H + 2 * p):
+        q = (t - p) % (2 * H)
+        if q >= H:
+            q = 2 * H - 1 - q
+        p0 = P[t]
+        p1 = P[t + 1]
+        src = res[q]
+        for j in range(W):
+            p1[j] = p0[j] + src[j]
+    lo0, hi0 = -0.5 * h, 0.5 * h
+    lo1, hi1 = -0.5 * h - g - s, -0.5 * h - g
+    lo2, hi2 = 0.5 * h + g, 0.5 * h + g + s
+    u0 = int(math.floor(lo0 + 0.5))
+    f0 = lo0 + 0.5 - u0
+    v0 = int(math.floor(hi0 + 0.5))
+    e0 = hi0 + 0.5 - v0
+    u1 = int(math.floor(lo1 + 0.5))
+    f1 = lo1 + 0.5 - u1
+    v1 = int(math.floor(hi1 + 0.5))
+    e1 = hi1 + 0.5 - v1
+    u2 = int(math.floor(lo2 + 0.5))
+    f2 = lo2 + 0.5 - u2
+    v2 = int(math.floor(hi2 + 0.5))
+    e2 = hi2 + 0.5 - v2
+    w0 = 1.0 / (hi0 - lo0)
+    w1 = 1.0 / (hi1 - lo1) if hi1 > lo1 else 0.0
+    w2 = 1.0 / (hi2 - lo2) if hi2 > lo2 else 0.0
+    hk = 0.5 * k
+    out = np.empty((H, W), np.float32)
+    for r in range(H):
+        i = r + p
+        above_out = r + lo1 < -0.5
+        below_out = r + hi2 > H - 0.5
+        mode = 1 if (below_out and not above_out) else (2 if (above_out and not below_out) else 0)
+        A0 = P[i + v0]
+        A1 = P[i + v0 + 1]
+        B0 = P[i + u0]
+        B1 = P[i + u0 + 1]
+        C0 = P[i + v1]
+        C1 = P[i + v1 + 1]
+        D0 = P[i + u1]
+        D1 = P[i + u1 + 1]
+        E0 = P[i + v2]
+        E1 = P[i + v2 + 1]
+        G0 = P[i + u2]
+        G1 = P[i + u2 + 1]
+        o = out[r]
+        for j in range(W):
+            c = (A0[j] + e0 * (A1[j] - A0[j]) - B0[j] - f0 * (B1[j] - B0[j])) * w0
+            a = (C0[j] + e1 * (C1[j] - C0[j]) - D0[j] - f1 * (D1[j] - D0[j])) * w1
+            b = (E0[j] + e2 * (E1[j] - E0[j]) - G0[j] - f2 * (G1[j] - G0[j])) * w2
+            if mode == 1:
+                b = a
+            elif mode == 2:
+                a = b
+            base = c - 0.5 * (a + b)
+            o[j] = base - hk * abs(a - b)
+    return out, res
+
+
+def _smooth_rows(r: np.ndarray, sigma_px: float, lo: np.ndarray | None = None,
+                 hi: np.ndarray | None = None) -> np.ndarray:
     """Gaussian smoothing along rows only (the line is nearly horizontal), reflected borders.
 
-    The same as ``cv2.GaussianBlur`` with a (2⌈3σ⌉ + 1) × 1 kernel and BORDER_REFLECT.
+    The same as ``cv2.GaussianBlur`` with a (2⌈3σ⌉ + 1) × 1 kernel and BORDER_REFLECT. With
+    ``lo`` and ``hi`` ((H,) int64 each), ``r`` is known to be zero in row i outside columns
+    ``lo[i]:hi[i]`` (none where ``lo[i] >= hi[i]``): only the columns the kernel reaches from
+    there are computed, the rest of the result is 0 (the same values as the whole smoothing).
     """
     if sigma_px <= 0:
         return r
@@ -289,7 +381,57 @@ def _smooth_rows(r: np.ndarray, sigma_px: float) -> np.ndarray:
     x = np.arange(-k, k + 1, dtype=np.float64)
     w = np.exp(-0.5 * (x / sigma_px) ** 2)
     w = (w / w.sum()).astype(np.float32)
-    return _smooth_rows_kernel(np.ascontiguousarray(r, np.float32), w)
+    if lo is None:
+        return _smooth_rows_kernel(np.ascontiguousarray(r, np.float32), w)
+    return _smooth_rows_span(np.ascontiguousarray(r, np.float32), w, lo, hi)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _smooth_rows_span(img, w, lo, hi):
+    """:func:`_smooth_rows_kernel` where row i is zero outside columns lo[i]:hi[i]."""
+    H, W = img.shape
+    k = (w.shape[0] - 1) // 2
+    out = np.zeros((H, W), np.float32)
+    ext = np.empty(W + 2 * k, np.float32)
+    for r in range(H):
+        if lo[r] >= hi[r]:
+            continue
+        # Output columns reached from lo:hi (and their reflections at the borders).
+        a = lo[r] - k
+        b = hi[r] + k
+        if a < k:
+            a = 0
+        if b > W - k:
+            b = W
+        a = max(a, 0)
+        b = min(b, W)
+        for j in range(W):
+            ext[j + k] = img[r, j]
+        for j in range(k):  # reflected: cba|abc…
+            ext[k - 1 - j] = img[r, min(j, W - 1)]
+            ext[W + k + j] = img[r, max(W - 1 - j, 0)]
+        o = out[r, a:b]
+        n = b - a
+        for t in range(2 * k + 1):
+            wt = w[t]
+            e = ext[a + t:a + t + n]
+            for j in range(n):
+                o[j] += wt * e[j]
+    return out
+
+
+def _moving_excess(own, oo0, oo1, moving, wdw):
+    """Where ``moving``: ``own`` less the maximum of ``oo0`` and ``oo1`` over a wdw × wdw
+    window (``cv2.dilate``); 0 elsewhere. Returns (excess (H, W) float32, lo (H,), hi (H,)):
+    per row, the columns that may be non-zero (lo >= hi: none)."""
+    H, W = moving.shape
+    others_max = cv2.dilate(np.maximum(oo0, oo1), np.ones((wdw, wdw), np.uint8))
+    out = np.zeros((H, W), np.float32)
+    cv2.subtract(own, others_max, dst=out, mask=moving.view(np.uint8))
+    rows = moving.any(axis=1)
+    lo = np.where(rows, 0, W).astype(np.int64)
+    hi = np.where(rows, W, 0).astype(np.int64)
+    return out, lo, hi
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
@@ -990,8 +1132,10 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     if oresp:
         # What stays put goes: the frame less the other frames' minimum (the laser only adds
         # light, and the other frames' bands lie elsewhere).
-        res = cv2.subtract(resp, static_response(oresp))
-        raw = hline_response(res, height_px=h, asymmetry=residual_asymmetry)
+        # (One compiled pass: the residual and its matched-filter response, as
+        # hline_response(frame − static_response(others)).)
+        raw, res = _band_kernel1(resp, oresp[0], oresp[-1], len(oresp), h, 0.5 * h, 1.0,
+                                 float(residual_asymmetry))
         sresp = _smooth_rows(raw, _check_nonnegative("smooth_px", smooth_px))
         rr, cc = _peak_list(sresp, raw, np.float32(threshold), np.float32(support),
                             np.float32(support_ratio))
@@ -1021,10 +1165,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                                                              asymmetry=OWN_ASYMMETRY)
                       for o, x in zip(oown, oresp)]
                 wdw = max(int(motion_window_px), 1)
-                others_max = cv2.dilate(np.maximum(oo[0], oo[1]), np.ones((wdw, wdw), np.uint8))
-                oe = own - others_max
-                oe[~moving] = 0.0
-                soe = _smooth_rows(oe, _check_nonnegative("smooth_px", smooth_px))
+                oe, lo, hi = _moving_excess(own, oo[0], oo[1], moving, wdw)
+                soe = _smooth_rows(oe, _check_nonnegative("smooth_px", smooth_px), lo, hi)
                 r2, c2 = _peak_list(soe, oe, np.float32(threshold), np.float32(support),
                                     np.float32(support_ratio))
                 if len(r2) and own_residual > 0:
@@ -1069,10 +1211,11 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
             # (they are not on the residual: no band-shape test; centre on their evidence).
             have = np.zeros((H, W), bool)
             have[rr, cc] = True
-            have = cv2.dilate(have.view(np.uint8), np.ones((3, 1), np.uint8)).view(bool)
-            new = ~have[r2, c2]
+            new = ~(have[r2, c2] | (have[np.maximum(r2 - 1, 0), c2] & (r2 > 0))
+                    | (have[np.minimum(r2 + 1, H - 1), c2] & (r2 < H - 1)))
             r2, c2 = r2[new], c2[new]
-            sresp = sresp.copy()
+            if sresp is raw:  # no smoothing: raw is still needed as it is
+                sresp = sresp.copy()
             sresp[r2, c2] = soe[r2, c2]
             rr = np.concatenate([rr, r2])
             cc = np.concatenate([cc, c2])
