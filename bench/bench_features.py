@@ -8,7 +8,10 @@ work and does not depend on other processes' load) — and the figures against g
 
 * H-line: recall of true laser columns within 1 px, false found columns, median error (and
   ``hline_3px``: the same at 3 px, where "false" is a band found where the laser is not) — with
-  the response XOR (the default), the mask XOR (the paper's), and no XOR step;
+  the response XOR (the default), the mask XOR (the paper's), and no XOR step; and
+  ``hline_geometric_1px`` / ``_3px``: found columns with no crossing of the laser plane with a
+  continuous surface within 1 (3) px, lit or not (``evaluate.hline_geometric_metrics``: the
+  first figure less what the truth's laser-shadow mask and first-crossing rule count as false);
 * V-lines: recall of true stripe-edge pixels on the foreground within 0.5 px (all of them, and
   those at least 3 px from the subject's outline), median sub-pixel error, the same on
   fronto-parallel foreground surfaces (the ``planes`` scene's board), segments that join
@@ -88,7 +91,8 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         t["hline_candidates"] += time.perf_counter() - t0
         cpu["hline_candidates"] += time.thread_time() - c0
 
-    acc = {k: [] for k in ("h_found", "h_found_mask", "h_found_none", "h_true")}
+    acc = {k: [] for k in ("h_found", "h_found_mask", "h_found_none", "h_true", "h_cross_rows",
+                           "h_cross_cols")}
     vf, vt, vt_in, vt_flat = ([], [], []), ([], [], []), ([], [], []), ([], [], [])
     mixed = dict(n_segments=0, n_mixed=0)
     pkeys = ("n_segments", "n_pixels", "n_impure", "impure_pixels", "off_pixels", "n_no_edge",
@@ -129,6 +133,9 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         laser = rec.gt_extra_mask("ir_laser", i, required=False)
         lit = rec.gt_extra_mask("ir_stripe_lit", i, required=False)
         acc["h_true"].append(ev.true_hline_rows(z, rays, rig.my_m, float(betas[i]), laser))
+        xr, xc = ev.true_hline_crossings(z, rays, rig.my_m, float(betas[i]))
+        acc["h_cross_rows"].append(xr)
+        acc["h_cross_cols"].append(xc + (len(acc["h_true"]) - 1) * W)
         acc["h_found"].append(h.row_px)
         acc["h_found_mask"].append(h_mask.row_px)
         acc["h_found_none"].append(h_none.row_px)
@@ -183,6 +190,13 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         # "Found where the laser is not": no true line within 3 px (the 1 px figure above also
         # counts a band found 1–3 px off, mostly cut by the subject's outline, as false).
         out["hline_3px"] = ev.hline_metrics(np.concatenate(acc["h_found"]), T, tol_px=3.0)
+        # False against the geometry alone (any crossing of the plane with a continuous
+        # surface in the column, lit or at the edge of the laser's shadow): the part of the
+        # false figures above that is the truth's (evaluate.hline_geometric_metrics).
+        xr, xc = np.concatenate(acc["h_cross_rows"]), np.concatenate(acc["h_cross_cols"])
+        for tol in (1.0, 3.0):
+            out[f"hline_geometric_{tol:g}px"] = ev.hline_geometric_metrics(
+                np.concatenate(acc["h_found"]), xr, xc, tol_px=tol)
         cat = [np.concatenate(x) for x in vf]
         for name, tru in (("vlines", vt), ("vlines_interior", vt_in), ("vlines_flat", vt_flat)):
             tt = [np.concatenate(x) for x in tru]
@@ -268,6 +282,9 @@ def main(argv=None) -> int:
     for name in ("hline", "hline_3px", "hline_mask_xor", "hline_no_xor"):
         if name in res:
             print(f"{name:16s} {_fmt(res[name], hk)}")
+    for name in ("hline_geometric_1px", "hline_geometric_3px"):
+        if name in res:
+            print(f"{name:16s} {_fmt(res[name], ('false_fraction', 'n_false', 'n_found'))}")
     vk = ("recall", "median_error_px", "n_true")
     for name in ("vlines", "vlines_unsplit", "vlines_interior", "vlines_flat"):
         if name in res:

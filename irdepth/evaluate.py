@@ -736,3 +736,69 @@ def recording_line_samples(rec, i: int, *, hline_on_mask: bool = True):
         rig.my_m, rec.gt_hplane()[i], stripe_lit=rec.gt_extra_mask("ir_stripe_lit", i),
         laser_lit=rec.gt_extra_mask("ir_laser", i), mask=rec.gt_ir_mask(i),
         hline_on_mask=hline_on_mask)
+
+
+def true_hline_crossings(depth_m: np.ndarray, rays: np.ndarray, my_m: float,
+                         beta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every crossing of the laser plane y − My = β·z with a continuous visible surface, lit or
+    not: where the band may truly lie in a column, for :func:`hline_geometric_metrics`.
+
+    The crossings of :func:`true_hline_rows` (same sub-pixel rows, the same depth-continuity
+    test) without the ``laser_lit`` condition and not only the first per column: a surface in
+    the laser's shadow by a hair (a pixel at the shadow's edge still sees part of the band) and a
+    second surface in the same column hold the plane's crossing too.
+
+    Returns
+    -------
+    rows_px : ndarray (N,) float64
+        Sub-pixel row of each crossing.
+    cols : ndarray (N,) int64
+        Its column.
+    """
+    z = np.asarray(depth_m, dtype=np.float64)
+    ok = z > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(ok, rays[..., 1] - my_m / np.where(ok, z, 1.0) - beta, np.nan)
+    a, b = f[:-1], f[1:]
+    cont = ok[:-1] & ok[1:] & (np.abs(z[:-1] - z[1:]) < 0.05 * z[:-1])
+    cross = cont & (np.sign(a) != np.sign(b)) & np.isfinite(a) & np.isfinite(b)
+    r, c = np.nonzero(cross)
+    fa, fb = a[r, c], b[r, c]
+    return r + fa / (fa - fb), c.astype(np.int64)
+
+
+def hline_geometric_metrics(found_rows: np.ndarray, crossing_rows: np.ndarray,
+                            crossing_cols: np.ndarray, *, tol_px: float = 1.0) -> dict:
+    """False found H-line centres judged by the geometry alone (beside :func:`hline_metrics`).
+
+    :func:`hline_metrics` counts as false every found centre more than ``tol_px`` from the
+    *first lit* crossing of its column; that also counts a centre found at the right place where
+    the truth has none: at the edge of the laser's shadow (the pixel still sees a faint band
+    where ``gt/ir_laser`` says shadow), or on a second surface of the same column. Here a found
+    centre is false only if no crossing of the plane with a continuous surface
+    (:func:`true_hline_crossings`) lies within ``tol_px`` in its column.
+
+    Parameters
+    ----------
+    found_rows : ndarray (N,)
+        Found row per column, NaN where none (frames concatenated: N = frames × W).
+    crossing_rows, crossing_cols : ndarray (M,)
+        The crossings, their columns indexing ``found_rows`` (add frame × W for frame > 0).
+
+    Returns
+    -------
+    dict
+        ``false_fraction`` (of found columns), ``n_found``, ``n_false``.
+    """
+    f = np.asarray(found_rows, np.float64)
+    cr = np.asarray(crossing_rows, np.float64)
+    cc = np.asarray(crossing_cols, np.int64)
+    if cc.size and (cc.min() < 0 or cc.max() >= f.size):
+        raise ValueError("hline_geometric_metrics: crossing_cols out of range of found_rows")
+    d = np.full(f.shape, np.inf)
+    with np.errstate(invalid="ignore"):
+        np.minimum.at(d, cc, np.abs(f[cc] - cr))
+    has_f = np.isfinite(f)
+    n_f = int(has_f.sum())
+    n_false = int((has_f & ~(d <= tol_px)).sum())
+    return dict(false_fraction=n_false / n_f if n_f else 0.0, n_found=n_f, n_false=n_false)

@@ -52,6 +52,9 @@ speed). The stage is split so that a streaming pipeline can hold a few frames' e
      half a band height (a complete band is symmetric about its centre) — or, where the band
      lies on a slope or is partly covered, the middle of its two edges if they are a band
      height apart (``edge_width_tol``, ``edge_shift_px``).
+   * **Kinks** (optional, ``kink_px``). A centre that leaves the median of its neighbours along
+     the row for a column or two (a band cut by an occluding edge, a late switch between two
+     curves) is dropped: ambiguous is better dropped than wrong.
 
    The hot loops (the box filters, the row smoothing, the peaks, the band runs, the curves and
    the path) are compiled with numba; ``bench/bench_features.py`` measures the stage.
@@ -209,7 +212,7 @@ def hline_response(frame, *, height_px: float = HEIGHT_PX, side_px: float | None
     s = _check_positive("side_px", side_px if side_px is not None else 0.5 * h, minimum=0.0)
     g = _check_nonnegative("gap_px", gap_px)
     k = _check_nonnegative("asymmetry", asymmetry)
-    return _band_kernel1(img, img, img, 0, h, s, g, k)[0]
+    return _band_kernel(img, h, s, g, k, k)[0]
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
@@ -915,6 +918,31 @@ def _band_centre(prof_img: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: fl
     return np.where(use, mid, cen)
 
 
+@numba.njit(cache=True, nogil=True)
+def _drop_kinks(row_px, half, max_dev):
+    """``row_px`` with NaN where a found row lies more than ``max_dev`` rows from the median of
+    the found rows in columns c − half … c + half (itself included; at least half + 1 of them)."""
+    W = row_px.shape[0]
+    out = row_px.copy()
+    buf = np.empty(2 * half + 1, np.float64)
+    for c in range(W):
+        v = row_px[c]
+        if not np.isfinite(v):
+            continue
+        m = 0
+        for d in range(max(c - half, 0), min(c + half, W - 1) + 1):
+            if np.isfinite(row_px[d]):
+                buf[m] = row_px[d]
+                m += 1
+        if m < half + 1:
+            continue
+        srt = np.sort(buf[:m])
+        med = srt[m // 2] if m % 2 == 1 else 0.5 * (srt[m // 2 - 1] + srt[m // 2])
+        if abs(v - med) > max_dev:
+            out[c] = np.nan
+    return out
+
+
 def _evidence(x, name: str) -> tuple[np.ndarray, np.ndarray | None]:
     """(frame, own response or None) of a laser evidence array (:func:`hline_candidates`).
 
@@ -964,6 +992,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  xor_tol_px: int = 1, height_px: float = HEIGHT_PX, moving_own: bool = True,
                  motion_window_px: int = 3, own_residual: float = 1.0,
                  edge_width_tol: float = 0.25, edge_shift_px: float = 0.3,
+                 kink_px: float = 0.0, kink_half_px: int = 2,
                  _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
 
@@ -1078,6 +1107,16 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         shading) or of a partly covered band leans to the brighter side, the edges do not
         (walk, 30 frames at 640×480: recall within 1 px 0.960 → 0.964, false columns 2.5 % →
         2.1 %; objects 0.976 → 0.977, 1.6 % → 1.5 %; planes unchanged).
+    kink_px, kink_half_px : keyword-only
+        A found centre more than ``kink_px`` rows (default 0: no such test; 0.6 suggested) from the
+        median of the found centres in the ``kink_half_px`` columns on either side (default
+        2; itself included, at least ``kink_half_px`` + 1 of them) is dropped: the line is
+        smooth along a surface and steps between surfaces, so a centre that leaves its
+        neighbours for a column or two is a band cut by an edge or a late switch between two
+        curves — ambiguous, better dropped than wrong (0.6, 30 frames at 640×480: false
+        columns walk 2.08 → 1.82 %, objects 1.50 → 1.42 %, planes 1.35 → 1.32 %, recall within
+        1 px −0.1 point). Off by default: it also drops a whole band at the frame's border
+        whose centre jitters by 0.8 px from column to column.
     xor_tol_px : int, keyword-only
         Tolerance of "the same place" of the mask XOR, pixels (default 1).
     height_px : float, keyword-only
@@ -1114,7 +1153,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         oown.append(oo)
     ints = dict(xor_tol_px=xor_tol_px, link_gap_px=link_gap_px, bridge_gap_px=bridge_gap_px,
                 min_length_px=min_length_px, motion_grow_px=motion_grow_px,
-                motion_window_px=motion_window_px)
+                motion_window_px=motion_window_px, kink_half_px=kink_half_px)
     for name, v in ints.items():
         if int(v) < 0:
             raise InputError(f"{name} must be >= 0, got {v!r}")
@@ -1125,7 +1164,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("low_level", low_level), ("low_width", low_width),
                     ("residual_asymmetry", residual_asymmetry), ("motion_dn", motion_dn),
                     ("own_residual", own_residual), ("edge_width_tol", edge_width_tol),
-                    ("edge_shift_px", edge_shift_px)):
+                    ("edge_shift_px", edge_shift_px), ("kink_px", kink_px)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
@@ -1295,6 +1334,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         out[cols[low]] = mids[low]
     else:
         out[cols] = _centroid(sresp, rows, cols, h)
+    if kink_px > 0:
+        out = _drop_kinks(out, int(kink_half_px), float(kink_px))
     return HLine(row_px=out)
 
 

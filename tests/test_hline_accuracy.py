@@ -1,0 +1,191 @@
+"""H-line: the compiled fast paths against their plain definitions (exact), the kink test, and
+the H-line figures against truth on small simulated scenes (320×240, 12 frames).
+
+Figures: ``evaluate.hline_metrics`` (recall within 1 px of the first lit crossing, false found
+columns) and ``evaluate.hline_geometric_metrics`` (false against every crossing of the laser
+plane with a continuous surface, lit or not). Figures at 640×480 are in
+``bench/bench_features.py``'s output.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+import irdepth.evaluate as ev
+import irdepth.hline as hl
+from irdepth.errors import InputError
+from irdepth.hline import hline_candidates, hline_response, locate_hline
+from irdepth.recording import Recording
+from irdepth.rig import default_rig
+from irdepth.sim.simulate import simulate
+
+W, H = 320, 240
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    out = {}
+    for scene in ("objects", "walk"):
+        path = tmp_path_factory.mktemp("hline_acc") / scene
+        simulate(path, scene=scene, n_frames=12, rig=default_rig(W, H), seed=3)
+        rec = Recording(path)
+        out[scene] = (rec, [hline_candidates(rec.ir_frame(i)) for i in range(rec.n_ir)])
+    return out
+
+
+def _figures(rec, cands, **kw):
+    rig = rec.rig
+    rays = rig.ir_camera.ray_grid()
+    beta = rec.gt_hplane()
+    found, true, xr, xc = [], [], [], []
+    for i in range(1, rec.n_ir - 1):
+        found.append(locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
+                                  next_response=cands[i + 1][1], **kw).row_px)
+        z = rec.gt_ir_depth_m(i)
+        true.append(ev.true_hline_rows(z, rays, rig.my_m, float(beta[i]),
+                                       rec.gt_extra_mask("ir_laser", i)))
+        r, c = ev.true_hline_crossings(z, rays, rig.my_m, float(beta[i]))
+        xr.append(r)
+        xc.append(c + (len(found) - 1) * W)
+    f, t = np.concatenate(found), np.concatenate(true)
+    xr, xc = np.concatenate(xr), np.concatenate(xc)
+    return dict(m1=ev.hline_metrics(f, t), m3=ev.hline_metrics(f, t, tol_px=3.0),
+                g1=ev.hline_geometric_metrics(f, xr, xc),
+                g3=ev.hline_geometric_metrics(f, xr, xc, tol_px=3.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Fast paths: the same values as the plain definitions
+# ---------------------------------------------------------------------------------------------
+
+def test_residual_response_in_one_pass_equals_response_of_frame_less_static(scenes):
+    _, cands = scenes["walk"]
+    img, o0, o1 = cands[5][1][0], cands[4][1][0], cands[6][1][0]
+    for n_other, static in ((2, np.minimum(o0, o1)), (1, o0)):
+        res = cv2.subtract(img, static)
+        raw, res1 = hl._band_kernel1(img, o0, o1, n_other, 7.5, 3.75, 1.0, 0.5)
+        assert np.array_equal(res1, res)
+        # the same values as the response of the residual (the compiled arithmetic may differ
+        # in the last bit: row_px are identical on 6 recordings × 30 frames, see the report)
+        np.testing.assert_allclose(raw, hline_response(res, asymmetry=0.5), rtol=0, atol=1e-4)
+    # …and the frame alone: the same as the response of the frame itself, within float32
+    np.testing.assert_allclose(hl._band_kernel1(img, img, img, 0, 7.5, 3.75, 1.0, 0.25)[0],
+                               hline_response(img), rtol=0, atol=1e-4)
+
+
+def test_moving_excess_equals_own_less_dilated_others_where_moving(scenes):
+    _, cands = scenes["walk"]
+    own, oo0, oo1 = cands[5][1][1], cands[4][1][1], cands[6][1][1]
+    rng = np.random.default_rng(1)
+    moving = cv2.dilate((rng.random((H, W)) > 0.995).astype(np.uint8),
+                        np.ones((9, 9), np.uint8)).view(bool)
+    moving[:, :3] = True        # at the frame's border too
+    for wdw in (1, 3, 4):
+        ref = own - cv2.dilate(np.maximum(oo0, oo1), np.ones((wdw, wdw), np.uint8))
+        ref[~moving] = 0.0
+        got, lo, hi = hl._moving_excess(own, oo0, oo1, moving, wdw)
+        assert np.array_equal(got, ref)
+        # every non-zero value lies inside its row's span
+        nz_r, nz_c = np.nonzero(got)
+        assert ((nz_c >= lo[nz_r]) & (nz_c < hi[nz_r])).all()
+
+
+@pytest.mark.parametrize("sigma", [2.0, 3.0])
+def test_smoothing_on_spans_equals_whole_smoothing(sigma):
+    rng = np.random.default_rng(2)
+    img = np.zeros((40, 64), np.float32)
+    lo = np.array([64] * 10 + [0] * 10 + [3] * 10 + [50] * 10)
+    hi = np.array([0] * 10 + [64] * 10 + [20] * 10 + [64] * 10)
+    for r in range(40):
+        if lo[r] < hi[r]:
+            img[r, lo[r]:hi[r]] = rng.normal(0, 10, hi[r] - lo[r])
+    assert np.array_equal(hl._smooth_rows(img, sigma, lo, hi), hl._smooth_rows(img, sigma))
+
+
+# ---------------------------------------------------------------------------------------------
+# Kinks
+# ---------------------------------------------------------------------------------------------
+
+def test_kink_drops_a_centre_that_leaves_its_neighbours_keeps_steps_and_slopes():
+    c = np.arange(60, dtype=np.float64)
+    rows = 100.0 + 0.2 * c + np.where(c >= 30, 12.0, 0.0)   # a slope, a step at column 30
+    rows[45] += 1.0                                          # one column off by 1 row
+    rows[10:12] += 3.0                                       # two columns off by 3
+    rows[55:] = np.nan
+    out = hl._drop_kinks(rows, 2, 0.6)
+    dropped = np.flatnonzero(np.isfinite(rows) & ~np.isfinite(out))
+    assert dropped.tolist() == [10, 11, 45]
+    assert np.array_equal(out[np.isfinite(out)], rows[np.isfinite(out)])
+
+
+def test_kink_test_drops_more_false_columns_than_hits(scenes):
+    for name in ("objects", "walk"):
+        rec, cands = scenes[name]
+        off = _figures(rec, cands)
+        on = _figures(rec, cands, kink_px=0.6)
+        n_false_off = off["m1"]["n_found"] - off["m1"]["n_hit"]
+        n_false_on = on["m1"]["n_found"] - on["m1"]["n_hit"]
+        # measured (false dropped, hits lost): objects 11, 5; walk 14, 3
+        assert n_false_off - n_false_on >= 8, (name, off["m1"], on["m1"])
+        assert off["m1"]["n_hit"] - on["m1"]["n_hit"] <= 8, (name, off["m1"], on["m1"])
+        assert on["m1"]["false_fraction"] < off["m1"]["false_fraction"]
+
+
+def test_bad_kink_parameters_raise_one_line(scenes):
+    _, cands = scenes["objects"]
+    for kw, msg in (({"kink_px": -1.0}, "kink_px must be a finite number >= 0"),
+                    ({"kink_half_px": -2}, "kink_half_px must be >= 0")):
+        with pytest.raises(InputError, match=msg):
+            locate_hline(cands[1][1], cands[1][0], prev_response=cands[0][1],
+                         next_response=cands[2][1], **kw)
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures against truth
+# ---------------------------------------------------------------------------------------------
+
+def test_geometric_crossings_hold_every_first_lit_crossing(scenes):
+    rec, _ = scenes["walk"]
+    rig = rec.rig
+    rays = rig.ir_camera.ray_grid()
+    for i in (3, 7):
+        z = rec.gt_ir_depth_m(i)
+        beta = float(rec.gt_hplane()[i])
+        t = ev.true_hline_rows(z, rays, rig.my_m, beta, rec.gt_extra_mask("ir_laser", i))
+        r, c = ev.true_hline_crossings(z, rays, rig.my_m, beta)
+        cols = np.flatnonzero(np.isfinite(t))
+        assert len(cols) > 200
+        for col in cols:
+            assert np.min(np.abs(r[c == col] - t[col])) == 0.0
+        # unlit crossings (the laser's shadow) and further crossings come on top
+        assert len(r) >= len(cols)
+
+
+@pytest.mark.parametrize("name, recall, false1, false3, geo1", [
+    # measured: objects recall 0.951, false 4.9 % (1 px), 2.0 % (3 px), geometric 4.3 %;
+    #           walk 0.924, 6.3 %, 2.7 %, 5.4 %
+    ("objects", 0.93, 0.055, 0.025, 0.05),
+    ("walk", 0.90, 0.07, 0.035, 0.06),
+])
+def test_hline_figures_320(scenes, name, recall, false1, false3, geo1):
+    rec, cands = scenes[name]
+    f = _figures(rec, cands)
+    assert f["m1"]["recall"] >= recall, f["m1"]
+    assert f["m1"]["false_fraction"] <= false1, f["m1"]
+    assert f["m3"]["false_fraction"] <= false3, f["m3"]
+    assert f["g1"]["false_fraction"] <= geo1, f["g1"]
+    # the geometric figure counts a subset of the strict one's false columns
+    assert f["g1"]["n_false"] <= f["m1"]["n_found"] - f["m1"]["n_hit"]
+    assert f["g3"]["n_false"] <= f["g1"]["n_false"]
+    assert f["m1"]["median_error_px"] <= 0.1, f["m1"]
+
+
+def test_geometric_metrics_counts_by_hand():
+    found = np.array([10.0, np.nan, 20.5, 30.0, 40.0])
+    rows = np.array([10.4, 22.0, 19.9, 33.5, 40.2])
+    cols = np.array([0, 2, 2, 3, 4])
+    m = ev.hline_geometric_metrics(found, rows, cols)
+    assert m == dict(false_fraction=0.25, n_found=4, n_false=1)   # column 3 is 3.5 rows off
+    with pytest.raises(ValueError, match="out of range"):
+        ev.hline_geometric_metrics(found, rows, cols + 1)
