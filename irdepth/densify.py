@@ -73,11 +73,12 @@ _NONE, _NEAREST, _LINEAR, _CONTOUR = -1, 0, 1, 2
 
 @numba.njit(cache=True, nogil=True)
 def _end_profile(out, i, c_out, z_out, c_in, z_in, c_end, step, mode, max_px, max_extrap_m,
-                 fx_px, min_contour_slope):
+                 fx_px, min_contour_slope, c_3, z_3, width_px, contour_fit_m):
     """Fill row i from the outermost sample (c_out, z_out) of a surface piece to its bound c_end.
 
-    (c_in, z_in) is the piece's next sample inwards (c_in < 0: none); ``step`` is +1 going
-    right, −1 going left. ``mode``: _NONE fills nothing, _NEAREST holds z_out, _LINEAR
+    (c_in, z_in) is the piece's next sample inwards (c_in < 0: none), (c_3, z_3) the one after
+    it (c_3 < 0: none); ``width_px`` is the piece's width from bound to bound. ``step`` is +1
+    going right, −1 going left. ``mode``: _NONE fills nothing, _NEAREST holds z_out, _LINEAR
     continues the slope of the two outermost samples (the change clamped to ±max_extrap_m),
     _CONTOUR fits an occluding contour (else falls back to _LINEAR). A bound farther than
     ``max_px`` (> 0) pixels is not reached: only max_px pixels are filled, and not as a contour.
@@ -99,7 +100,8 @@ def _end_profile(out, i, c_out, z_out, c_in, z_in, c_end, step, mode, max_px, ma
         d2 = (n_px + 0.5) * s_m
         d1 = d2 + gap * s_m
         y1 = z_in - z_out                         # < 0 where the surface recedes outwards
-        if -y1 >= min_contour_slope * (d1 - d2):
+        steep = -y1 >= min_contour_slope * (d1 - d2)
+        if steep or contour_fit_m > 0.0:
             qa = d2 - d1
             qb = -2.0 * d2 * y1
             qc = d1 * d2 * (d1 - d2) + d2 * y1 * y1
@@ -112,9 +114,23 @@ def _end_profile(out, i, c_out, z_out, c_in, z_in, c_end, step, mode, max_px, ma
                     f = r1
                 if r2 >= 0.0 and (f < 0.0 or r2 < f):
                     f = r2
-                if 0.0 <= f <= max_extrap_m:
+                ok = 0.0 <= f <= max_extrap_m
+                R = (d2 * d2 + f * f) / (2.0 * d2) if ok else 0.0
+                if ok and not steep:
+                    # Not receding: a limb whose two outermost samples straddle its axis, or
+                    # a flat face ending in an edge. A flat face: the straight line through
+                    # the two samples explains the third sample and the circle does not;
+                    # with two samples, the piece spans more than the circle's diameter.
+                    if c_3 >= 0:
+                        d3 = d1 + (c_in - c_3) * step * s_m
+                        q3 = 2.0 * R * d3 - d3 * d3
+                        err_l = abs(z_in + y1 * (d3 - d1) / (d1 - d2) - z_3)
+                        ok = err_l > contour_fit_m or (
+                            q3 >= 0.0 and abs(z_out + f - np.sqrt(q3) - z_3) <= contour_fit_m)
+                    else:
+                        ok = width_px * s_m <= 2.0 * R + 2.0 * s_m
+                if ok:
                     e = z_out + f
-                    R = (d2 * d2 + f * f) / (2.0 * d2)
                     for k in range(1, n_px + 1):
                         d = (n_px + 0.5 - k) * s_m
                         q = 2.0 * R * d - d * d
@@ -149,7 +165,7 @@ def _cylinder(out, i, lo, hi, c0, z0, fx_px, max_extrap_m):
 
 @numba.njit(cache=True, nogil=True)
 def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap, max_px, max_gap,
-              max_extrap_m, fx_px, min_contour_slope, max_cylinder_m):
+              max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, contour_fit_m):
     """Fill out[i, lo:hi+1], one run of silhouette pixels, from its samples (columns c, sorted).
 
     The samples fall into surface pieces where neighbours differ by more than the jump test
@@ -211,21 +227,26 @@ def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap,
                 and (max_px <= 0 or max(c[s] - left_bound, right_bound - c[s]) <= max_px)):
             _cylinder(out, i, left_bound, right_bound, c[s], z[s], fx_px, max_extrap_m)
         else:
+            width = right_bound - left_bound + 1
             ci = c[s + 1] if e > s else -1
             zi = z[s + 1] if e > s else 0.0
+            c3 = c[s + 2] if e > s + 1 else -1
+            z3 = z[s + 2] if e > s + 1 else 0.0
             _end_profile(out, i, c[s], z[s], ci, zi, left_bound, -1, left_mode, max_px,
-                         max_extrap_m, fx_px, min_contour_slope)
+                         max_extrap_m, fx_px, min_contour_slope, c3, z3, width, contour_fit_m)
             ci = c[e - 1] if e > s else -1
             zi = z[e - 1] if e > s else 0.0
+            c3 = c[e - 2] if e > s + 1 else -1
+            z3 = z[e - 2] if e > s + 1 else 0.0
             _end_profile(out, i, c[e], z[e], ci, zi, right_bound, 1, right_mode, max_px,
-                         max_extrap_m, fx_px, min_contour_slope)
+                         max_extrap_m, fx_px, min_contour_slope, c3, z3, width, contour_fit_m)
         left_bound, left_mode = next_bound, next_mode
         k = e + 1
 
 
 @numba.njit(cache=True, nogil=True)
 def _rowwise_kernel(mask, samples, rgb, edge_rows, max_jump, max_slope, extrap, max_px, max_gap,
-                    max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, out):
+                    max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, contour_fit_m, out):
     """Row pass: ``out`` receives the interpolated depth of every run with a sample; pixels it
     does not reach keep their value."""
     h, w = mask.shape
@@ -249,7 +270,7 @@ def _rowwise_kernel(mask, samples, rgb, edge_rows, max_jump, max_slope, extrap, 
             if n > 0:
                 _fill_run(out, i, lo, hi, zbuf[:n], cbuf[:n], rgb, edge_rows, max_jump,
                           max_slope, extrap, max_px, max_gap, max_extrap_m, fx_px,
-                          min_contour_slope, max_cylinder_m)
+                          min_contour_slope, max_cylinder_m, contour_fit_m)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -581,7 +602,8 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
                     confidence: np.ndarray | None = None, focal_px: float | None = None,
                     max_jump_m: float = 0.08, max_slope: float = 0.005,
                     extrapolate: str = "auto", max_extrapolate_m: float = 0.1,
-                    min_contour_slope: float = 0.15, max_cylinder_m: float = 0.25,
+                    min_contour_slope: float = 0.15, contour_fit_m: float = 0.01,
+                    max_cylinder_m: float = 0.25,
                     max_extrapolate_lines: float | None = 1.0,
                     column_pass: bool = True, max_column_gap_lines: float = 4.0,
                     fill_iterations: int = 64, edge_rows: int = 4) -> np.ndarray:
@@ -681,7 +703,7 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
     out = np.zeros(z.shape, np.float64)
     # Row pass, reaching at most `reach` pixels beyond a piece's outermost sample
     _rowwise_kernel(m, z, col, er, jump, slope, modes[extrapolate], reach, 0, dz, fx,
-                    float(min_contour_slope), float(max_cylinder_m), out)
+                    float(min_contour_slope), float(max_cylinder_m), float(contour_fit_m), out)
     empty = (m > 0) & (out <= 0)
     # Column pass: rows where a line dropped out, between filled rows above and below
     if column_pass and empty.any():
@@ -689,14 +711,14 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
         gap = int(round(max_column_gap_lines * spacing))
         # (no extrapolation here, so no split position and no colour needed)
         _rowwise_kernel(np.ascontiguousarray(m.T), out_t.copy(), np.zeros((0, 0, 3), np.uint8),
-                        0, jump, slope, _NONE, 0, max(gap, 1), dz, 0.0, 0.0, 0.0, out_t)
+                        0, jump, slope, _NONE, 0, max(gap, 1), dz, 0.0, 0.0, 0.0, 0.0, out_t)
         out = np.ascontiguousarray(out_t.T)
         empty = (m > 0) & (out <= 0)
     # Second row pass without a reach limit: wide regions without lines (the stripe light's
     # shadow) from the filled pixels beside them, holding their depth
     if empty.any() and reach > 0:
         out2 = out.copy()
-        _rowwise_kernel(m, out, col, er, jump, slope, _NEAREST, 0, 0, dz, 0.0, 0.0, 0.0, out2)
+        _rowwise_kernel(m, out, col, er, jump, slope, _NEAREST, 0, 0, dz, 0.0, 0.0, 0.0, 0.0, out2)
         out[empty] = out2[empty]
         empty = (m > 0) & (out <= 0)
     if fill_iterations > 0 and empty.any():
