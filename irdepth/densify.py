@@ -73,7 +73,7 @@ _NONE, _NEAREST, _LINEAR, _CONTOUR = -1, 0, 1, 2
 
 @numba.njit(cache=True, nogil=True)
 def _end_profile(out, i, c_out, z_out, c_in, z_in, c_end, step, mode, max_px, max_extrap_m,
-                 fx_px, min_contour_slope, c_3, z_3, width_px, contour_fit_m):
+                 fx_px, min_contour_slope, c_3, z_3, width_px, contour_fit_m, contour_px):
     """Fill row i from the outermost sample (c_out, z_out) of a surface piece to its bound c_end.
 
     (c_in, z_in) is the piece's next sample inwards (c_in < 0: none), (c_3, z_3) the one after
@@ -81,12 +81,15 @@ def _end_profile(out, i, c_out, z_out, c_in, z_in, c_end, step, mode, max_px, ma
     going right, −1 going left. ``mode``: _NONE fills nothing, _NEAREST holds z_out, _LINEAR
     continues the slope of the two outermost samples (the change clamped to ±max_extrap_m),
     _CONTOUR fits an occluding contour (else falls back to _LINEAR). A bound farther than
-    ``max_px`` (> 0) pixels is not reached: only max_px pixels are filled, and not as a contour.
+    ``max_px`` (> 0) pixels is not reached: only max_px pixels are filled, and not as a contour
+    — except a contour bound at most ``contour_px`` (> max_px) pixels away.
     """
     n_px = (c_end - c_out) * step
     if n_px <= 0 or mode == _NONE:
         return
-    if max_px > 0 and n_px > max_px:
+    if mode == _CONTOUR and contour_px > max_px and n_px <= contour_px:
+        pass
+    elif max_px > 0 and n_px > max_px:
         n_px = max_px
         if mode == _CONTOUR:
             mode = _LINEAR
@@ -165,7 +168,7 @@ def _cylinder(out, i, lo, hi, c0, z0, fx_px, max_extrap_m):
 
 @numba.njit(cache=True, nogil=True)
 def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap, max_px, max_gap,
-              max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, contour_fit_m):
+              max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, contour_fit_m, contour_px):
     """Fill out[i, lo:hi+1], one run of silhouette pixels, from its samples (columns c, sorted).
 
     The samples fall into surface pieces where neighbours differ by more than the jump test
@@ -224,7 +227,8 @@ def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap,
             next_mode = cont if z[e + 1] < z[e] else flat
         if (s == e and cont == _CONTOUR and left_mode == _CONTOUR and right_mode == _CONTOUR
                 and fx_px > 0 and (right_bound - left_bound + 1) * z[s] / fx_px <= max_cylinder_m
-                and (max_px <= 0 or max(c[s] - left_bound, right_bound - c[s]) <= max_px)):
+                and (max_px <= 0 or max(c[s] - left_bound, right_bound - c[s])
+                     <= max(max_px, contour_px))):
             _cylinder(out, i, left_bound, right_bound, c[s], z[s], fx_px, max_extrap_m)
         else:
             width = right_bound - left_bound + 1
@@ -233,20 +237,21 @@ def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap,
             c3 = c[s + 2] if e > s + 1 else -1
             z3 = z[s + 2] if e > s + 1 else 0.0
             _end_profile(out, i, c[s], z[s], ci, zi, left_bound, -1, left_mode, max_px,
-                         max_extrap_m, fx_px, min_contour_slope, c3, z3, width, contour_fit_m)
+                         max_extrap_m, fx_px, min_contour_slope, c3, z3, width, contour_fit_m, contour_px)
             ci = c[e - 1] if e > s else -1
             zi = z[e - 1] if e > s else 0.0
             c3 = c[e - 2] if e > s + 1 else -1
             z3 = z[e - 2] if e > s + 1 else 0.0
             _end_profile(out, i, c[e], z[e], ci, zi, right_bound, 1, right_mode, max_px,
-                         max_extrap_m, fx_px, min_contour_slope, c3, z3, width, contour_fit_m)
+                         max_extrap_m, fx_px, min_contour_slope, c3, z3, width, contour_fit_m, contour_px)
         left_bound, left_mode = next_bound, next_mode
         k = e + 1
 
 
 @numba.njit(cache=True, nogil=True)
 def _rowwise_kernel(mask, samples, rgb, edge_rows, max_jump, max_slope, extrap, max_px, max_gap,
-                    max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, contour_fit_m, out):
+                    max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, contour_fit_m,
+                    contour_px, out):
     """Row pass: ``out`` receives the interpolated depth of every run with a sample; pixels it
     does not reach keep their value."""
     h, w = mask.shape
@@ -270,7 +275,7 @@ def _rowwise_kernel(mask, samples, rgb, edge_rows, max_jump, max_slope, extrap, 
             if n > 0:
                 _fill_run(out, i, lo, hi, zbuf[:n], cbuf[:n], rgb, edge_rows, max_jump,
                           max_slope, extrap, max_px, max_gap, max_extrap_m, fx_px,
-                          min_contour_slope, max_cylinder_m, contour_fit_m)
+                          min_contour_slope, max_cylinder_m, contour_fit_m, contour_px)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -604,7 +609,7 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
                     extrapolate: str = "auto", max_extrapolate_m: float = 0.1,
                     min_contour_slope: float = 0.15, contour_fit_m: float = 0.01,
                     max_cylinder_m: float = 0.25,
-                    max_extrapolate_lines: float | None = 1.0,
+                    max_extrapolate_lines: float | None = 1.0, max_contour_lines: float = 1.5,
                     column_pass: bool = True, max_column_gap_lines: float = 4.0,
                     fill_iterations: int = 64, edge_rows: int = 4) -> np.ndarray:
     """Row-wise linear interpolation between the lines, with a depth-jump test (``rowwise``).
@@ -653,14 +658,24 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
     max_extrapolate_m : float, default 0.1
         Largest depth change extrapolation may add, metres.
     min_contour_slope : float, default 0.15
-        The contour model applies only where the two outermost samples recede outwards by at
-        least this slope (dz/dx, metres per metre); a flat piece's edge is a depth edge, not a
-        contour.
+        The contour model applies where the two outermost samples recede outwards by at least
+        this slope (dz/dx, metres per metre). Where they do not — the two outermost samples of
+        a limb straddle its axis, or a flat face ends in an edge —, it applies unless the piece
+        is flat: the straight line through the two samples explains the third within
+        ``contour_fit_m`` and the circle does not, or (two samples) the piece is wider than the
+        circle's diameter. A flat face's edge is a depth edge, not a contour.
+    contour_fit_m : float, default 0.01
+        Tolerance of that test, metres (0: the slope test alone decides).
     max_cylinder_m : float, default 0.25
         Widest single-sample piece taken as a cylinder, metres.
     max_extrapolate_lines : float or None, default 1.0
         Reach of pass 1 beyond a piece's outermost sample, in typical line spacings
         (:func:`irdepth.project.line_spacing_px`); None: unlimited (pass 1 fills everything).
+    max_contour_lines : float, default 1.5
+        … except towards an occluding contour at most this many line spacings away, which the
+        contour circle reaches (the outermost line of a surface need not lie within one
+        spacing of its contour: the stripes are foreshortened there and the last edge may be
+        lost); 0: no exception.
     column_pass : bool, default True
         Run pass 2.
     max_column_gap_lines : float, default 4.0
@@ -696,6 +711,7 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
     z = np.ascontiguousarray(np.where(m > 0, sparse_depth_m, 0.0), np.float64)
     spacing = line_spacing_px(z)
     reach = int(round(max_extrapolate_lines * spacing)) if max_extrapolate_lines else 0
+    creach = int(round(max_contour_lines * spacing)) if max_contour_lines and reach else 0
     col = np.zeros((0, 0, 3), np.uint8) if rgb is None else np.ascontiguousarray(rgb)
     er = int(edge_rows)
     jump, slope, dz = float(max_jump_m), float(max_slope), float(max_extrapolate_m)
@@ -703,7 +719,7 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
     out = np.zeros(z.shape, np.float64)
     # Row pass, reaching at most `reach` pixels beyond a piece's outermost sample
     _rowwise_kernel(m, z, col, er, jump, slope, modes[extrapolate], reach, 0, dz, fx,
-                    float(min_contour_slope), float(max_cylinder_m), float(contour_fit_m), out)
+                    float(min_contour_slope), float(max_cylinder_m), float(contour_fit_m), creach, out)
     empty = (m > 0) & (out <= 0)
     # Column pass: rows where a line dropped out, between filled rows above and below
     if column_pass and empty.any():
@@ -711,14 +727,14 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
         gap = int(round(max_column_gap_lines * spacing))
         # (no extrapolation here, so no split position and no colour needed)
         _rowwise_kernel(np.ascontiguousarray(m.T), out_t.copy(), np.zeros((0, 0, 3), np.uint8),
-                        0, jump, slope, _NONE, 0, max(gap, 1), dz, 0.0, 0.0, 0.0, 0.0, out_t)
+                        0, jump, slope, _NONE, 0, max(gap, 1), dz, 0.0, 0.0, 0.0, 0.0, 0, out_t)
         out = np.ascontiguousarray(out_t.T)
         empty = (m > 0) & (out <= 0)
     # Second row pass without a reach limit: wide regions without lines (the stripe light's
     # shadow) from the filled pixels beside them, holding their depth
     if empty.any() and reach > 0:
         out2 = out.copy()
-        _rowwise_kernel(m, out, col, er, jump, slope, _NEAREST, 0, 0, dz, 0.0, 0.0, 0.0, 0.0, out2)
+        _rowwise_kernel(m, out, col, er, jump, slope, _NEAREST, 0, 0, dz, 0.0, 0.0, 0.0, 0.0, 0, out2)
         out[empty] = out2[empty]
         empty = (m > 0) & (out <= 0)
     if fill_iterations > 0 and empty.any():
