@@ -35,7 +35,8 @@ IR_GAIN_MIN = 0.06           # … and than the photometric model alone (≈ 0.8
 SHADOW_LEFT_MAX = 0.04       # fraction of the true cast shadow left in it (≈ 0.01; plain ≈ 1.0)
 DENSE_COVERAGE_MIN = 0.99    # inside the true mask (≈ 0.997)
 DENSE_MEDIAN_MAX_M = 0.01    # (≈ 0.6–0.7 cm)
-DENSE_P90_MAX_M = 0.045      # (≈ 2.9–3.8 cm at 320×240; ≈ 1.4–2.6 cm at 640×480)
+DENSE_P90_MAX_M = 0.035      # (≈ 2.3–2.9 cm at 320×240; ≈ 0.9–2.5 cm at 640×480)
+RING_P90_MAX_M = 0.042       # within 2 px of the true outline, truth lines (≈ 3.7 cm)
 E2E_COVERAGE_MIN = 0.95      # in the estimated silhouette (≈ 0.98)
 E2E_SPILL_MAX = 0.02         # (≈ 0.01)
 
@@ -290,6 +291,103 @@ def test_contour_extrapolation_beats_holding_the_last_depth_at_the_outline(rec, 
             e.append(np.abs(d - f["depth"])[sel])
         err[mode] = float(np.median(np.concatenate(e)))
     assert err["contour"] <= 0.8 * err["nearest"]
+
+
+def test_outline_ring_error_on_the_simulated_walk(frames):
+    """On the true foreground within 2 px of the true outline, truth-derived lines: the contour
+    circle kept where the outermost samples straddle a limb's axis and reaching up to 1.5
+    line spacings beats the slope test alone with a one-spacing reach."""
+    fx = default_rig(W, H).vis_camera.fx_px
+    p90 = {}
+    for name, kw in (("now", {}), ("before", dict(contour_fit_m=0.0, max_contour_lines=0.0))):
+        e = []
+        for f in frames:
+            d = densify(f["sparse"], f["mask"], rgb=f["rgb"], focal_px=fx, **kw)
+            m8 = np.pad(f["mask"].astype(np.uint8), 1)
+            ring = cv2.distanceTransform(m8, cv2.DIST_L2, 3)[1:-1, 1:-1] <= 2
+            sel = ring & f["mask"] & (d > 0) & (f["depth"] > 0)
+            e.append(np.abs(d - f["depth"])[sel])
+        p90[name] = float(np.percentile(np.concatenate(e), 90))
+    # measured (320×240, seed 0): 36.5 mm now, 48.6 mm before
+    assert p90["now"] <= RING_P90_MAX_M
+    assert p90["now"] <= 0.85 * p90["before"]
+
+
+FX_SYN = 600.0  # focal length of the synthetic scenes below, pixels
+
+
+def _cylinder_scene(radius_m, line_cols, *, h=30, w=80, z_axis_m=2.5, cx=39.5):
+    """A vertical cylinder (axis at x = 0, depth z_axis_m) seen by a pinhole camera of focal
+    FX_SYN: its mask, its exact depth (ray–circle intersection per column) and lines at the
+    columns line_cols (the true depth there)."""
+    a = (np.arange(w) - cx) / FX_SYN                     # x / z of each column's ray
+    k = 1.0 + a * a
+    disc = z_axis_m ** 2 - k * (z_axis_m ** 2 - radius_m ** 2)
+    hit = disc >= 0
+    z = np.where(hit, (z_axis_m - np.sqrt(np.maximum(disc, 0.0))) / k, 0.0)
+    mask = np.zeros((h, w), bool)
+    mask[3:h - 3] = hit
+    true = np.where(mask, z[None, :], 0.0)
+    sparse = np.zeros((h, w), np.float32)
+    for c in line_cols:
+        sparse[3:h - 3, c] = z[c]
+    return sparse, mask, true
+
+
+def _outline_error(d, mask, true, ring_px):
+    """Median and largest |z − z_true| on the pixels within ring_px of the mask's left or right
+    end in each row."""
+    cols = np.nonzero(mask.any(axis=0))[0]
+    ring = mask & ((np.arange(mask.shape[1]) < cols[0] + ring_px)
+                   | (np.arange(mask.shape[1]) > cols[-1] - ring_px))[None, :]
+    e = np.abs(d - true)[ring]
+    return float(np.median(e)), float(e.max())
+
+
+def test_limb_whose_two_lines_straddle_its_axis_keeps_the_contour_profile():
+    """A 10-cm limb at 2.5 m (24 px wide) crossed by two lines 9 px apart, either side of its
+    axis, both at one depth: the circle tangent to the rays at both contours through them is
+    the limb itself; the slope test alone (contour_fit_m=0) took the piece for a flat face and
+    held the lines' depth, 2–3 cm too near at the outline."""
+    sparse, mask, true = _cylinder_scene(0.05, [35, 44])
+    ring = {}
+    for fit in (0.01, 0.0):
+        d = densify(sparse, mask, method="rowwise", focal_px=FX_SYN, contour_fit_m=fit)
+        ring[fit] = _outline_error(d, mask, true, 3)
+    # measured: median and max 0.2 mm with the test; 22 mm, 31 mm with the slope alone
+    assert ring[0.01][0] <= 0.002 and ring[0.01][1] <= 0.005
+    assert ring[0.0][0] >= 0.015
+
+
+def test_flat_face_ending_in_an_edge_stays_flat():
+    """A plane at 2.5 m, 40 px wide, lines every 8 px: the line through the two outermost
+    samples explains the third, so the edge is no contour and the depth holds to the edge;
+    the circle through the flat samples (no slope test, min_contour_slope=-1) bulges 2 cm."""
+    h, w = 30, 80
+    mask = np.zeros((h, w), bool)
+    mask[3:27, 20:60] = True
+    sparse = np.zeros((h, w), np.float32)
+    for c in range(24, 60, 8):
+        sparse[3:27, c] = 2.5
+    d = densify(sparse, mask, method="rowwise", focal_px=FX_SYN)
+    assert np.abs(d - 2.5)[mask].max() <= 1e-4
+    d = densify(sparse, mask, method="rowwise", focal_px=FX_SYN, min_contour_slope=-1.0)
+    assert np.abs(d - 2.5)[mask].max() >= 0.01
+
+
+def test_contour_reaches_a_bound_beyond_one_line_spacing():
+    """A 20-cm cylinder at 2.5 m (48 px wide) whose outermost lines are 11 and 12 px from the
+    outline (1.4–1.5 line spacings: the last stripe edge lost): the contour circle reaches the outline
+    (max_contour_lines 1.5); limited to one spacing (max_contour_lines=0), the last pixels
+    are filled by holding the depth, too near."""
+    sparse, mask, true = _cylinder_scene(0.10, [37, 45, 53, 61], w=100, cx=49.5)
+    ring = {}
+    for lines in (1.5, 0.0):
+        d = densify(sparse, mask, method="rowwise", focal_px=FX_SYN, max_contour_lines=lines)
+        ring[lines] = _outline_error(d, mask, true, 4)
+    # measured: median and max 0.2–0.3 mm with the reach; 33 mm, 54 mm without
+    assert ring[1.5][0] <= 0.002 and ring[1.5][1] <= 0.005
+    assert ring[0.0][0] >= 0.02
 
 
 def _step_scene(h=40, w=64, edge_col=33):
