@@ -15,9 +15,11 @@ Interpolators, by name (:data:`DENSIFY_METHODS`; :func:`densify` fails loudly on
     piece's outermost sample to its bound the depth is extrapolated; where the bound is an
     occluding contour (the silhouette's edge, the near side of a depth edge) the surface turns
     away from the camera, and a circle tangent to the viewing ray there, through the two
-    outermost samples, gives the depth (``focal_px`` gives the metric scale it needs). Runs
-    whose line dropped out are then filled along the columns from the rows above and below;
-    what is left (regions the stripe light does not reach) from the filled pixels beside it.
+    outermost samples, gives the depth (``focal_px`` gives the metric scale it needs), unless
+    the piece is flat (a face ending in an edge: the line through the two outermost samples
+    explains the next one and the circle does not). Runs whose line dropped out are then
+    filled along the columns from the rows above and below; what is left (regions the stripe
+    light does not reach) from the filled pixels beside it.
 ``membrane``
     A membrane (Laplace) solve: minimise Σ w_p (z_p − d_p)² + μ Σ (z_p − r_p)² +
     λ Σ c_pq (z_p − z_q)² over 4-neighbour pairs of silhouette pixels, the samples d_p soft
