@@ -325,6 +325,44 @@ class IdentifyConfig:
     0.809 / 2.35 % / 0.790, light on the left 0.738 / 2.46 % / 0.720 → 0.744 / 2.48 % / 0.726,
     objects unchanged (0.962 / 0.34 %); 0.3: walk 0.787 correct, 0.8: 0.791."""
 
+    # -- motion-compensated identification ------------------------------------------------------
+    motion: bool = True
+    """Identify a line that tracking could not carry (the subject moved sideways faster than the
+    link allows, so no line of the neighbouring frame lies near it) by the depth the same part of
+    the subject had in the neighbouring frame: the silhouette around the line is matched to the
+    neighbouring frame's (horizontal shifts only), giving the part's sideways shift; the depth of
+    the neighbouring frame's identified lines, interpolated along each row, is read at the
+    shifted pixels, and each trusted catalogue plane's depth along the line is compared with it.
+    A stripe edge on a moving surface keeps the surface's depth, so one plane fits; the line
+    takes it where the fit is clear in every neighbouring frame that has evidence (see
+    ``Identifier._motion``). Needs the catalogue. Tracking alone cannot be replaced by this: on
+    a smooth surface a shift of one period and the next plane fit as well, hence the shift comes
+    from the silhouette, not from the lines."""
+    motion_max_shift_px: int = 40
+    """Largest sideways shift of the subject between frames searched, pixels."""
+    motion_margin_px: int = 24
+    """Columns of silhouette on each side of the line matched for the shift."""
+    motion_tol: float = 0.2
+    """A line pixel fits a plane where the plane's depth and the neighbouring frame's depth agree
+    within this fraction of one plane step's depth change, z²·step/|Sx| (below 0.5, a pixel
+    fits one plane at most). Measured (identification on the detected features of 2 s captures;
+    identified / gross / identified and not gross; without the motion step → with it): walk
+    0.809 / 2.35 % / 0.790 → 0.851 / 2.72 % / 0.828, punch 0.740 / 5.50 % / 0.699 → 0.752 /
+    5.52 % / 0.711, run 0.474 / 3.37 % / 0.458 → 0.575 / 3.44 % / 0.555, objects 0.962 /
+    0.34 % / 0.958 → 0.963 / 0.39 % / 0.960. At 0.3 punch gained 1.5 points of correct pixels
+    for 1.9 of gross ones (0.774 / 7.70 %); at 0.15 run gained only 6.6 points."""
+    motion_min_fit: float = 0.5
+    """…the best plane must fit more than this fraction of the line's pixels (0.6: walk 0.823,
+    run 0.535 identified and not gross; 0.7: 0.819, 0.501)."""
+    motion_min_cover: float = 0.5
+    """A neighbouring frame is evidence only where its depth is known at this fraction of the
+    line's (shifted) pixels."""
+    motion_min_rows: int = 5
+    """Shortest line identified this way, rows."""
+    motion_max_gap: float = 2.2
+    """Depth is interpolated along a row between identified line pixels at most this many
+    spacings apart (both polarities: two such pixels are about half a spacing apart)."""
+
     # -- plane catalogue ------------------------------------------------------------------------
     cat_join: float = 0.3
     """A crossing joins a catalogue plane within this fraction of a step."""
@@ -932,6 +970,7 @@ class _Frame:
         self.blocked = np.zeros(L, bool)             # chains disagreed: no tracking into it
         self.link = None  # set by the identifier (to the previous frame)
         self.nb = None    # row neighbours, set by the identifier (needs the spacing)
+        self.sil = sil8 if cfg.motion else None      # for the motion step (dropped when final)
 
     # -- preparation ------------------------------------------------------------------------
     @staticmethod
@@ -1201,6 +1240,7 @@ class Identifier:
         self._anchor_hops: np.ndarray | None = None
         self._anchor_contour: np.ndarray | None = None
         self._anchor_index: int | None = None
+        self._anchor_frame: _Frame | None = None       # the last emitted frame (motion evidence)
         self.sweep = SweepTracker(rig, max_samples=config.sweep_max_samples,
                                   refit_every=config.sweep_refit_every,
                                   max_rms_px=config.sweep_max_rms_px) if config.sweep_prediction else None
@@ -1422,6 +1462,8 @@ class Identifier:
             self._forward(W, METHOD_INTER_AGAIN)
             if not cfg.causal:
                 self._backward(W, METHOD_INTER_AGAIN)
+        if cfg.motion and self.catalogue is not None:
+            self._motion_pass(W)
         if cfg.spike_check:
             for f in W:
                 self._spikes(f)
@@ -1690,6 +1732,183 @@ class Identifier:
             self._propagate(W[k + 1].link, (W[k + 1].alpha, W[k + 1].hops), W[k], forward=False,
                             method=method)
 
+    # -- motion-compensated identification ---------------------------------------------------
+    def _motion_pass(self, W: list[_Frame]) -> None:
+        """The motion step on every frame of the window, forward then backward (a line it
+        identifies is evidence for the next frame), each frame with its neighbours in time
+        (the last emitted frame for the first)."""
+        if self.steps() is None:
+            return
+        prev0 = self._anchor_frame
+        if prev0 is not None and (not W or prev0.index != W[0].index - 1 or prev0.sil is None):
+            prev0 = None
+        seq = [prev0] + W + [None]
+        n = len(W)
+        for k in list(range(n)) + list(range(n - 2, -1, -1)):
+            f = W[k]
+            nbrs = [g for g in (seq[k], seq[k + 2]) if g is not None and abs(g.index - f.index) == 1]
+            if self.cfg.causal:
+                nbrs = [g for g in nbrs if g.index < f.index]
+            if nbrs:
+                self._motion(f, nbrs)
+
+    def _depth_rows(self, g: _Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The identified pixels of frame ``g``, sorted by (row, column): row, column, depth,
+        hops."""
+        o = getattr(g, "rc_order", None)
+        if o is None:
+            o = g.rc_order = np.lexsort((g.p_col, g.p_row))
+        a = g.alpha[g.p_line[o]] if g.n_lines else np.zeros(0)
+        ok = np.isfinite(a)
+        o = o[ok]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = self.rig.sx_m / (g.p_vx[o] + a[ok])
+        good = np.isfinite(z) & (z > 0)
+        o = o[good]
+        return g.p_row[o], g.p_col[o], z[good], g.hops[g.p_line[o]]
+
+    @staticmethod
+    def _depth_at(ref, rows: np.ndarray, cols: np.ndarray, max_gap_px: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """Depth (and the larger hops) interpolated along the row between the identified pixels
+        of ``ref`` on either side of (rows, cols), where they are at most ``max_gap_px`` apart;
+        NaN elsewhere."""
+        r, c, z, h = ref
+        out = np.full(len(rows), np.nan)
+        hops = np.zeros(len(rows), np.int64)
+        if len(r) < 2:
+            return out, hops
+        span = float(max(c.max(initial=0.0), cols.max(initial=0.0)) + 2.0 * max_gap_px + 10.0)
+        key = r * span + c
+        q = rows * span + cols
+        j = np.searchsorted(key, q)
+        j0 = np.clip(j - 1, 0, len(key) - 1)
+        j1 = np.clip(j, 0, len(key) - 1)
+        ok = (j > 0) & (j < len(key)) & (r[j0] == rows) & (r[j1] == rows)
+        ok &= c[j1] - c[j0] <= max_gap_px
+        t = (cols - c[j0]) / np.maximum(c[j1] - c[j0], 1e-9)
+        out[ok] = (z[j0] + t * (z[j1] - z[j0]))[ok]
+        hops[ok] = np.maximum(h[j0], h[j1])[ok]
+        return out, hops
+
+    def _silhouette_shift(self, f: _Frame, g: _Frame, r0: int, r1: int, c0: int, c1: int) -> int:
+        """Sideways shift s (pixels) of the silhouette around rows r0..r1, columns c0..c1 of
+        frame ``f`` since frame ``g``: what is at column c in ``f`` was at c − s in ``g``
+        (least squared difference of the two masks over the patch)."""
+        cfg = self.cfg
+        Wd = f.sil.shape[1]
+        m, smax = int(cfg.motion_margin_px), int(cfg.motion_max_shift_px)
+        a0, a1 = max(c0 - m, 0), min(c1 + m, Wd - 1)
+        tpl = f.sil[r0:r1 + 1, a0:a1 + 1].astype(np.float32)
+        x0, x1 = a0 - smax, a1 + smax
+        img = np.zeros((r1 - r0 + 1, x1 - x0 + 1), np.float32)
+        lo, hi = max(x0, 0), min(x1, Wd - 1)
+        img[:, lo - x0:hi - x0 + 1] = g.sil[r0:r1 + 1, lo:hi + 1]
+        cost = cv2.matchTemplate(img, tpl, cv2.TM_SQDIFF)[0]
+        # Ties (a patch without outline) go to the smallest shift.
+        k = np.arange(len(cost))
+        best = np.flatnonzero(cost <= cost.min() + 1e-6)
+        kb = best[np.argmin(np.abs(k[best] - smax))]
+        return int(smax - kb)
+
+    def _motion(self, f: _Frame, nbrs: list[_Frame]) -> None:
+        """Identify the unidentified lines of ``f`` from the depth of the neighbouring frames
+        ``nbrs`` (``motion``): for each neighbour with depth known at enough of the line's
+        shifted pixels, the trusted plane that fits most of the line's pixels, if it fits at
+        least ``motion_min_fit`` of them; the line takes the plane all such neighbours agree on.
+        The shifts depend on the silhouettes only and are kept with the frame.
+        """
+        cfg = self.cfg
+        st = self.steps()
+        if st is None or f.n_lines == 0 or f.sil is None:
+            return
+        sp = self.spacing_px
+        if not np.isfinite(sp):
+            return
+        cand = ~np.isfinite(f.alpha) & ~f.blocked & (f.l_n >= cfg.motion_min_rows)
+        if not cand.any():
+            return
+        pa_pos, pa_neg = self.catalogue.trusted(1), self.catalogue.trusted(-1)
+        if len(pa_pos) == 0 and len(pa_neg) == 0:
+            return
+        if not hasattr(f, "motion_shift"):
+            f.motion_shift = {}
+        pix = np.flatnonzero(cand[f.p_line])
+        line = f.p_line[pix]
+        rows, cols, vx = f.p_row[pix], f.p_col[pix], f.p_vx[pix]
+        pos = f.l_pol[line] > 0
+        sx = self.rig.sx_m
+        step = np.where(pos, st[1], st[-1])
+        n = f.l_n.astype(np.float64)
+        L = f.n_lines
+        verdict = np.full(L, -1, np.int64)      # -1: no evidence, -2: neighbours disagree
+        hop = np.zeros(L, np.int64)
+        # Planes of both polarities in one index: positive ones first.
+        planes = np.concatenate([pa_pos, pa_neg])
+        for g in nbrs:
+            if g.sil is None:
+                continue
+            ref = self._depth_rows(g)
+            if len(ref[0]) < 2:
+                continue
+            sh = f.motion_shift.get(g.index)
+            if sh is None:
+                sh = np.zeros(L, np.int64)
+                have_sh = np.zeros(L, bool)
+                f.motion_shift[g.index] = sh = (sh, have_sh)
+            sh, have_sh = sh
+            for l in np.flatnonzero(cand & ~have_sh):
+                i0, i1 = f.l_start[l], f.l_start[l + 1]
+                c = f.p_col[i0:i1]
+                sh[l] = self._silhouette_shift(f, g, int(f.p_row[i0]), int(f.p_row[i1 - 1]),
+                                               int(np.floor(c.min())), int(np.ceil(c.max())))
+                have_sh[l] = True
+            zr, hr = self._depth_at(ref, rows, cols - sh[line], cfg.motion_max_gap * sp)
+            have = np.isfinite(zr)
+            cover = np.bincount(line, have, minlength=L)
+            # The plane whose depth is nearest the neighbour's at each pixel.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                a_ref = sx / zr - vx
+            k = np.full(len(pix), -1, np.int64)
+            for sel, pa, off in ((pos, pa_pos, 0), (~pos, pa_neg, len(pa_pos))):
+                if len(pa) == 0:
+                    continue
+                j = np.clip(np.searchsorted(pa, a_ref[sel]), 1, max(len(pa) - 1, 1))
+                j0 = np.clip(j - 1, 0, len(pa) - 1)
+                pick = np.where(np.abs(pa[j0] - a_ref[sel]) <= np.abs(pa[j] - a_ref[sel]) if len(pa) > 1
+                                else True, j0, np.minimum(j, len(pa) - 1))
+                k[sel] = pick + off
+            with np.errstate(divide="ignore", invalid="ignore"):
+                zk = sx / (vx + planes[np.maximum(k, 0)])
+                tol = cfg.motion_tol * zr * zr * step / abs(sx)
+                hit = have & (k >= 0) & (np.abs(zk - zr) < tol)
+            if not hit.any():
+                continue
+            key = line[hit] * len(planes) + k[hit]
+            uk, cnt = np.unique(key, return_counts=True)
+            ul, up = uk // len(planes), uk % len(planes)
+            o = np.lexsort((-cnt, ul))
+            first = np.ones(len(o), bool)
+            first[1:] = ul[o][1:] != ul[o][:-1]
+            bl, bp, bc = ul[o][first], up[o][first], cnt[o][first]
+            ok = ((bc > cfg.motion_min_fit * n[bl]) & (cover[bl] >= np.maximum(3, cfg.motion_min_cover * n[bl])))
+            bl, bp = bl[ok], bp[ok]
+            prev = verdict[bl]
+            verdict[bl] = np.where(prev == -1, bp, np.where(prev == bp, bp, -2))
+            hmax = np.zeros(L, np.int64)
+            np.maximum.at(hmax, line[hit], hr[hit])
+            hop[bl] = np.maximum(hop[bl], hmax[bl] + 1)
+        lines = np.flatnonzero(verdict >= 0)
+        if len(lines) == 0:
+            return
+        a = planes[verdict[lines]]
+        agree = self._hline_agrees(f, lines, a)
+        f.rejected["hline"] += int((~agree).sum())
+        lines, a = lines[agree], a[agree]
+        f.alpha[lines] = a
+        f.method[lines] = METHOD_INTER_AGAIN
+        f.hops[lines] = np.minimum(hop[lines], _NO_HOPS - 1)
+
     # -- line counting ------------------------------------------------------------------------
     def _count(self, f: _Frame) -> None:
         cfg = self.cfg
@@ -1892,6 +2111,9 @@ class Identifier:
         self._anchor_hops = f.hops.copy()
         self._anchor_contour = f.blocked & ~np.isfinite(f.alpha) if self.cfg.contours else None
         self._anchor_index = f.index
+        if self._anchor_frame is not None:
+            self._anchor_frame.sil = None
+        self._anchor_frame = f
         # Steps from neighbouring pairs identified without counting (counting uses the steps).
         if f.nb is not None and f.nb.get("pairs") is not None:
             pr = f.nb["pairs"]
