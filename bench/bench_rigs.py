@@ -240,6 +240,8 @@ VARIANTS: dict[str, Variant] = {
     "walk_default": Variant(scene="walk"),
     "walk_sx_neg": Variant(scene="walk", simulate=("--sx", "-0.45")),
     "walk_combo": Variant(scene="walk", simulate=_COMBO),
+    # other motion-capture clips: faster limbs, the body sideways faster (run), in depth (punch)
+    **{f"walk_{m}": Variant(scene="walk", simulate=("--motion", m)) for m in ("run", "punch", "dance_a", "spin")},
     # rigs and stores of other simulators and rigs (RECORDING.md allows them all)
     **{k: Variant(rig=k) for k in RIG_EDITS},
     "walk_vis_800": Variant(scene="walk", rig="vis_800"),

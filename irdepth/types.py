@@ -91,8 +91,11 @@ METHOD_INTER_BACKWARD = 3
 METHOD_COUNTING = 4
 METHOD_INTER_AGAIN = 5
 METHOD_CATALOGUE = 6
+METHOD_MOTION = 7
+"""Beyond the paper: from the depth of the neighbouring frame, moved with the silhouette
+(``IdentifyConfig.motion``)."""
 METHOD_NAMES = {
     METHOD_NONE: "none", METHOD_INTRA: "intra", METHOD_INTER_FORWARD: "inter_forward",
     METHOD_INTER_BACKWARD: "inter_backward", METHOD_COUNTING: "counting",
-    METHOD_INTER_AGAIN: "inter_again", METHOD_CATALOGUE: "catalogue",
+    METHOD_INTER_AGAIN: "inter_again", METHOD_CATALOGUE: "catalogue", METHOD_MOTION: "motion",
 }
