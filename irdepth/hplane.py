@@ -23,6 +23,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from irdepth.errors import InputError
@@ -247,21 +248,218 @@ class SweepModel:
         return np.tan(v) if self.angular else v
 
 
-def _fold_fit(t: np.ndarray, y: np.ndarray, freq: float, phase: np.ndarray, rise: np.ndarray):
-    """Least-squares lo, hi for every (phase, rise) pair at a frequency; returns SSE and lo, hi."""
-    c = np.mod(t[None, None, :] * freq + phase[:, None, None], 1.0)          # (P, 1, N)
-    r = rise[None, :, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = np.where(c < r, c / np.maximum(r, 1e-12), (1.0 - c) / np.maximum(1.0 - r, 1e-12))
-    g = np.where(r >= 1 - 1e-9, c, np.where(r <= 1e-9, 1.0 - c, g))          # (P, R, N)
-    gm = g.mean(-1, keepdims=True)
-    ym = y.mean()
-    gc = g - gm
-    var = (gc * gc).sum(-1)
-    amp = np.where(var > 1e-12, (gc * (y - ym)).sum(-1) / np.maximum(var, 1e-12), 0.0)
-    lo = ym - amp * gm[..., 0]
-    res = y - (lo[..., None] + amp[..., None] * g)
-    return (res * res).sum(-1), lo, lo + amp
+@numba.njit(cache=True, nogil=True)
+def _fold_fit(t, y, freq, phase, rise):
+    """Least-squares lo, hi for every (phase, rise) pair at a frequency.
+
+    Returns
+    -------
+    sse, lo, hi : ndarray (P, R) float64
+        The sum of squared residuals and the fitted cycle's ends (the amplitude is linear once
+        phase and rise are fixed).
+    """
+    n, P, R = len(t), len(phase), len(rise)
+    sse = np.zeros((P, R))
+    lo = np.zeros((P, R))
+    hi = np.zeros((P, R))
+    ym = 0.0
+    for i in range(n):
+        ym += y[i]
+    ym /= n
+    syy = 0.0
+    for i in range(n):
+        syy += (y[i] - ym) ** 2
+    c = np.empty(n)
+    for p in range(P):
+        for i in range(n):
+            v = t[i] * freq + phase[p]
+            c[i] = v - math.floor(v)
+        for q in range(R):
+            r = rise[q]
+            sg = sgg = sgy = 0.0
+            for i in range(n):
+                ci = c[i]
+                if r >= 1.0 - 1e-9:
+                    g = ci
+                elif r <= 1e-9:
+                    g = 1.0 - ci
+                elif ci < r:
+                    g = ci / r
+                else:
+                    g = (1.0 - ci) / (1.0 - r)
+                sg += g
+                sgg += g * g
+                sgy += g * (y[i] - ym)
+            gm = sg / n
+            var = sgg - sg * gm
+            amp = sgy / var if var > 1e-12 else 0.0
+            lo[p, q] = ym - amp * gm
+            hi[p, q] = lo[p, q] + amp
+            sse[p, q] = max(syy - 2.0 * amp * sgy + amp * amp * var, 0.0)
+    return sse, lo, hi
+
+
+@numba.njit(cache=True, nogil=True)
+def _sweep_cost(t, y, scale, x, f_scale):
+    """Soft-L1 cost of the sweep model ``x`` = (frequency, phase, rise, lo, hi) on the samples."""
+    f, ph, rise, lo, hi = x[0], x[1], x[2], x[3], x[4]
+    amp = hi - lo
+    cost = 0.0
+    for i in range(len(t)):
+        c = t[i] * f + ph
+        c -= math.floor(c)
+        if rise >= 1.0 - 1e-9:
+            g = c
+        elif rise <= 1e-9:
+            g = 1.0 - c
+        elif c < rise:
+            g = c / rise
+        else:
+            g = (1.0 - c) / (1.0 - rise)
+        z = ((y[i] - lo - amp * g) * scale[i] / f_scale) ** 2
+        cost += math.sqrt(1.0 + z) - 1.0
+    return cost * f_scale * f_scale
+
+
+@numba.njit(cache=True, nogil=True)
+def _solve_spd(M, b, out) -> bool:
+    """Solve M·out = b for a small symmetric positive definite M by Cholesky; False if M is
+    not positive definite (to working precision)."""
+    n = len(b)
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 1e-300:
+            return False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            v = M[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+    for i in range(n):
+        v = b[i]
+        for k in range(i):
+            v -= L[i, k] * out[k]
+        out[i] = v / L[i, i]
+    for i in range(n - 1, -1, -1):
+        v = out[i]
+        for k in range(i + 1, n):
+            v -= L[k, i] * out[k]
+        out[i] = v / L[i, i]
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _sweep_lm(t, y, scale, x0, free, lb, ub, x_scale, f_scale, max_iter):
+    """Robust Levenberg–Marquardt fit of the sweep model, from ``x0``.
+
+    Minimises Σ ρ(r_i²/f_scale²) with the soft-L1 loss ρ(z) = 2(√(1+z) − 1) of the residuals
+    r_i = (y_i − lo − (hi − lo)·g(frac(t_i·f + φ))) · scale_i, over the parameters where
+    ``free`` (the others stay at ``x0``), within [lb, ub]. Each step solves the Gauss–Newton
+    normal equations with the loss's weights ρ'(z) = 1/√(1+z) (iteratively reweighted least
+    squares) and the analytic Jacobian of the piecewise-linear cycle, damped in the variables
+    x / x_scale and projected onto the bounds; a step that does not lower the cost raises the
+    damping. Stops after ``max_iter`` steps, when no step lowers the cost, or when the cost
+    changes by less than 1e-10 of itself.
+
+    Returns
+    -------
+    ndarray (5,) float64
+    """
+    n = len(t)
+    # Times about their mean: the phase then no longer moves with the frequency (the normal
+    # equations of frequency and phase are nearly singular for times far from 0).
+    tm = 0.0
+    for i in range(n):
+        tm += t[i]
+    tm /= max(n, 1)
+    t = t - tm
+    x = x0.copy()
+    x[1] += tm * x[0]
+    cost = _sweep_cost(t, y, scale, x, f_scale)
+    A = np.zeros((5, 5))
+    b = np.zeros(5)
+    J = np.zeros(5)
+    du = np.zeros(5)
+    lam = -1.0
+    lam_min = 0.0
+    for _ in range(max_iter):
+        f, ph, rise, lo, hi = x[0], x[1], x[2], x[3], x[4]
+        amp = hi - lo
+        rr = min(max(rise, 1e-6), 1.0 - 1e-6)
+        A[:, :] = 0.0
+        b[:] = 0.0
+        for i in range(n):
+            c = t[i] * f + ph
+            c -= math.floor(c)
+            if rise >= 1.0 - 1e-9:
+                g, dgc, dgr = c, 1.0, -c
+            elif rise <= 1e-9:
+                g, dgc, dgr = 1.0 - c, -1.0, 1.0 - c
+            elif c < rise:
+                g, dgc, dgr = c / rise, 1.0 / rise, -c / (rr * rr)
+            else:
+                g, dgc = (1.0 - c) / (1.0 - rise), -1.0 / (1.0 - rise)
+                dgr = (1.0 - c) / ((1.0 - rr) * (1.0 - rr))
+            s = scale[i]
+            r = (y[i] - lo - amp * g) * s
+            w = 1.0 / math.sqrt(1.0 + (r / f_scale) ** 2)
+            # dr/d(x / x_scale)
+            J[0] = -s * amp * dgc * t[i] * x_scale[0]
+            J[1] = -s * amp * dgc * x_scale[1]
+            J[2] = -s * amp * dgr * x_scale[2]
+            J[3] = -s * (1.0 - g) * x_scale[3]
+            J[4] = -s * g * x_scale[4]
+            for p in range(5):
+                if not free[p]:
+                    continue
+                b[p] -= w * J[p] * r
+                for q in range(p, 5):
+                    if free[q]:
+                        A[p, q] += w * J[p] * J[q]
+        for p in range(5):
+            for q in range(p):
+                A[p, q] = A[q, p]
+            if not free[p]:
+                A[p, p] = 1.0
+        if lam < 0.0:
+            d = 0.0
+            for p in range(5):
+                if free[p]:
+                    d = max(d, A[p, p])
+            lam_min = 1e-12 * max(d, 1e-12)
+            lam = 1e9 * lam_min
+        moved = False
+        new = x.copy()
+        new_cost = cost
+        for _try in range(40):
+            M = A.copy()
+            for p in range(5):
+                if free[p]:
+                    M[p, p] += lam
+            if not _solve_spd(M, b, du):
+                lam *= 4.0
+                continue
+            for p in range(5):
+                new[p] = min(max(x[p] + du[p] * x_scale[p], lb[p]), ub[p]) if free[p] else x[p]
+            new_cost = _sweep_cost(t, y, scale, new, f_scale)
+            if new_cost < cost:
+                moved = True
+                lam = max(lam / 3.0, lam_min)
+                break
+            lam *= 4.0
+        if not moved:
+            break
+        done = cost - new_cost <= 1e-10 * cost
+        x[:] = new
+        cost = new_cost
+        if done:
+            break
+    x[1] -= tm * x[0]
+    return x
 
 
 def _robust_sigma(r: np.ndarray) -> float:
@@ -303,7 +501,8 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
               max_period_frames: float | None = None, min_cycles: float = 1.5,
               min_samples: int = 10, max_rms_px: float = 1.0, n_candidates: int = 3,
               angular: bool | None = None, init: SweepModel | None = None,
-              max_phase_gap: float = 0.35) -> SweepModel | None:
+              max_phase_gap: float = 0.35, max_steps: int = 100, freq_starts: int = 2
+              ) -> SweepModel | None:
     """Fit a steady sweep to measured β.
 
     Parameters
@@ -336,6 +535,14 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
     max_phase_gap : float
         The samples must cover the cycle: no gap between the phases of consecutive samples may
         exceed this fraction of a cycle (half a cycle unseen leaves the waveform open).
+    max_steps : int
+        Most Levenberg–Marquardt steps of one refinement (:func:`_sweep_lm`; a warm start
+        takes a few, a refinement from the grid some tens).
+    freq_starts : int
+        The full search refines its best candidate again from this many frequencies on either
+        side, spaced so that the ends of the span move by a quarter cycle (the robust cost has
+        local minima where a sample sits on the wrong side of a corner of the cycle); the best
+        fit is kept. 0: the candidates only.
 
     Returns
     -------
@@ -349,12 +556,12 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
     is out of view or the strip hidden; each of its strongest peaks, and the nominal period, is
     refined by a grid over phase and rise (the amplitude is linear given those) and then a
     robust nonlinear least-squares fit of all five parameters (soft-L1 loss, so that a frame
-    taken during a sawtooth's fly-back does not pull the fit). A rise that the samples leave
+    taken during a sawtooth's fly-back does not pull the fit; a compiled Levenberg–Marquardt
+    with the analytic Jacobian, :func:`_sweep_lm`, about a millisecond, so that a refit in the
+    stream delays no frame). A rise that the samples leave
     open (turning points out of view) is set to the physical 0.5 (triangle) or 0/1 (instant
     fly-back) when that fits nearly as well.
     """
-    from scipy.optimize import least_squares
-
     t = np.asarray(frames, np.float64)
     b = np.asarray(betas, np.float64)
     ok = np.isfinite(t) & np.isfinite(b)
@@ -392,12 +599,8 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
             c = np.mod(t * x[0] + x[1], 1.0)
             return (y - (x[3] + (x[4] - x[3]) * _cycle_shape(c, x[2]))) * scale
 
-        try:
-            sol = least_squares(resid, x0[free], bounds=(lb[free], ub[free]), loss="soft_l1",
-                                f_scale=0.5, x_scale=x_scale[free], max_nfev=100)
-            xf = sol.x
-        except (ValueError, np.linalg.LinAlgError):
-            xf = x0[free]
+        xs = np.clip(x0, lb, ub)
+        xf = _sweep_lm(t, y, scale, xs, free, lb, ub, x_scale, 0.5, max_steps)[free]
         x = x0.copy()
         x[free] = xf
         r = resid(xf)
@@ -407,6 +610,28 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
         if inl.mean() < 0.8:  # a model must explain most samples, not just a few
             cost = np.inf
         return x, cost
+
+    def fit_at(y, scale, f0, shifts):
+        """The best refinement from the grid's start at f0 + k·¼/span, k in ``shifts``."""
+        best_x, best_c = None, np.inf
+        for k in shifts:
+            f = f0 + k * 0.25 / span
+            if k and not lb[0] <= f <= ub[0]:
+                continue
+            x, cost = refine(y, scale, grid_start(y, f, rises), False)
+            # Where the samples leave the turning points unseen (the line out of view), any rise
+            # between the last samples fits: prefer the physical ones — a symmetric triangle or
+            # an instant fly-back — unless they fit clearly worse.
+            for r_fix in physical:
+                if min(abs(x[2] - r_fix), abs(1.0 - x[2] - r_fix)) > 0.35:
+                    continue
+                xr, cr = refine(y, scale, grid_start(y, f, np.array([r_fix])), True)
+                if cr <= max(1.1 * cost, cost + 0.05):
+                    x, cost = xr, cr
+                    break
+            if best_x is None or cost < best_c:
+                best_x, best_c = x, cost
+        return best_x, best_c
 
     def space(ang):
         y = np.arctan(b) if ang else b
@@ -446,18 +671,21 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
         if ang and angular is None and best_cost <= max_rms_px / 3.0:
             break
         y, scale = space(ang)
+        pass_best, pass_f0 = np.inf, None
         for f0 in cands:
-            x, cost = refine(y, scale, grid_start(y, f0, rises), False)
-            # Where the samples leave the turning points unseen (the line out of view), any rise
-            # between the last samples fits: prefer the physical ones — a symmetric triangle or
-            # an instant fly-back — unless they fit clearly worse.
-            for r_fix in physical:
-                if min(abs(x[2] - r_fix), abs(1.0 - x[2] - r_fix)) > 0.35:
-                    continue
-                xr, cr = refine(y, scale, grid_start(y, f0, np.array([r_fix])), True)
-                if cr <= max(1.1 * cost, cost + 0.05):
-                    x, cost = xr, cr
-                    break
+            x, cost = fit_at(y, scale, f0, (0,))
+            if cost < pass_best:
+                pass_best, pass_f0 = cost, f0
+            if cost < best_cost and 1.0 / x[0] <= p_max * 1.05 and covered(x):
+                best_cost = cost
+                best = model(x, cost, ang)
+        # The cost jumps where a sample crosses a corner of the cycle (a sawtooth's fly-back),
+        # so a refinement can stop in a local minimum with samples on the wrong side of it:
+        # the best candidate is refined again from frequencies that move the ends of the span
+        # by quarter cycles.
+        if freq_starts > 0 and pass_f0 is not None:
+            shifts = [k for k in range(-freq_starts, freq_starts + 1) if k]
+            x, cost = fit_at(y, scale, pass_f0, shifts)
             if cost < best_cost and 1.0 / x[0] <= p_max * 1.05 and covered(x):
                 best_cost = cost
                 best = model(x, cost, ang)
@@ -487,8 +715,6 @@ class SweepTracker:
 
     def __init__(self, rig: Rig, *, max_samples: int = 600, refit_every: int = 10,
                  max_rms_px: float = 1.0, min_cycles: float = 1.5):
-        import scipy.optimize  # noqa: F401  (imported here, not inside the first frame's fit: ~1 s)
-
         self.rig = rig
         self.fy = rig.ir_camera.fy_px
         hz = rig.laser.sweep_hz
