@@ -36,6 +36,39 @@ def _atomic_bytes(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+# PNG without per-row filtering: the outputs are mostly flat (zero outside the lines or the
+# subject), where filtering gains nothing, and choosing a filter per row costs a fifth of the
+# encoding (640×480: ir_lines 3.0 → 2.4 ms and 13 → 8.5 KiB; depth 3.5 → 3.0 ms, 19 → 29 KiB).
+# PNG is lossless: the decoded arrays are the same whatever the settings.
+_PNG_PARAMS = [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+
+
+def _npz_bytes(arrays: dict) -> bytes:
+    """An ``.npz`` archive (what :func:`numpy.load` reads) of named arrays.
+
+    Members of 8-byte floats (sub-pixel positions, α) are stored: their mantissas barely
+    compress (by a tenth) and deflating them was most of the file's cost. The others (integer
+    rows, polarities, methods, float32 depth and confidence) are deflated at level 1, which
+    compresses them as much as level 6 does. The members carry a fixed time stamp, so equal
+    arrays give equal bytes."""
+    import zipfile
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", allowZip64=True) as zf:
+        for name, value in arrays.items():
+            a = np.asanyarray(value)
+            member = io.BytesIO()
+            np.lib.format.write_array(member, a, allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            if a.dtype.kind == "f" and a.dtype.itemsize >= 8:
+                info.compress_type = zipfile.ZIP_STORED
+                zf.writestr(info, member.getvalue())
+            else:
+                info.compress_type = zipfile.ZIP_DEFLATED
+                zf.writestr(info, member.getvalue(), compresslevel=1)
+    return buf.getvalue()
+
+
 def depth_to_png16(depth_m: np.ndarray) -> np.ndarray:
     """Depth in metres (0 or NaN = unknown) → uint16 millimetres, clipped to 65535."""
     d = np.nan_to_num(np.asarray(depth_m, np.float64), nan=0.0, posinf=0.0, neginf=0.0)
@@ -74,7 +107,7 @@ class OutputWriter:
             (self.out / sub).mkdir(parents=True, exist_ok=True)
 
     def _png(self, sub: str, index: int, img: np.ndarray) -> None:
-        ok, buf = cv2.imencode(".png", img)
+        ok, buf = cv2.imencode(".png", img, _PNG_PARAMS)
         if not ok:
             raise RuntimeError(f"{self.out / sub}: PNG encoding failed for frame {index}")
         _atomic_bytes(self.out / sub / f"{index:06d}.png", buf.tobytes())
@@ -89,9 +122,7 @@ class OutputWriter:
         self._png("vis_mask", k, np.where(mask, 255, 0).astype(np.uint8))
 
     def write_lines(self, i: int, **arrays: np.ndarray) -> None:
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
-        _atomic_bytes(self.out / "lines" / f"{i:06d}.npz", buf.getvalue())
+        _atomic_bytes(self.out / "lines" / f"{i:06d}.npz", _npz_bytes(arrays))
 
     def write_ply(self, k: int, points_m: np.ndarray, rgb: np.ndarray) -> None:
         """A binary little-endian PLY of points (N, 3) float32 with colours (N, 3) uint8."""

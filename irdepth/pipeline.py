@@ -546,9 +546,12 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                     rays = vc.pixel_to_ray(np.stack([uu, vv], 1).astype(np.float64))
                     pts = rays * dense[vv, uu][:, None]
                     out.write_ply(k, pts.astype(np.float32), rgb[vv, uu])
-                if config.preview or config.preview_video:
+                # The colour | depth pair only for the frames that go into a preview (the
+                # colour map's percentiles cost a few milliseconds a frame).
+                to_sheet = config.preview and n_vis_done % sheet_every == 0 and len(sheet) < 6
+                if to_sheet or config.preview_video:
                     side = np.hstack([rgb, depth_colormap(dense)])
-                    if config.preview and n_vis_done % sheet_every == 0 and len(sheet) < 6:
+                    if to_sheet:
                         sheet.append(side)
                     if config.preview_video:
                         import cv2
