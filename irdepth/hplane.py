@@ -45,7 +45,8 @@ def rays_at(rig: Rig, cols_px: np.ndarray, rows_px: np.ndarray) -> np.ndarray:
     ----------
     rig : Rig
     cols_px, rows_px : ndarray (N,) float
-        Image positions (pixel centres at integers); clamped to the image.
+        Image positions (pixel centres at integers); clamped to the image. A position that is
+        not finite gives NaN.
 
     Returns
     -------
@@ -53,18 +54,37 @@ def rays_at(rig: Rig, cols_px: np.ndarray, rows_px: np.ndarray) -> np.ndarray:
         Bilinear interpolation of ``rig.ir_camera.ray_grid()`` (lens distortion included).
     """
     grid = rig.ir_camera.ray_grid()
-    H, W = grid.shape[:2]
-    u = np.clip(np.asarray(cols_px, np.float64), 0.0, W - 1.0)
-    v = np.clip(np.asarray(rows_px, np.float64), 0.0, H - 1.0)
-    u0 = np.minimum(np.floor(u).astype(np.int64), W - 2) if W > 1 else np.zeros(u.shape, np.int64)
-    v0 = np.minimum(np.floor(v).astype(np.int64), H - 2) if H > 1 else np.zeros(v.shape, np.int64)
-    fu = (u - u0)[..., None]
-    fv = (v - v0)[..., None]
-    u1 = np.minimum(u0 + 1, W - 1)
-    v1 = np.minimum(v0 + 1, H - 1)
-    top = grid[v0, u0] * (1 - fu) + grid[v0, u1] * fu
-    bot = grid[v1, u0] * (1 - fu) + grid[v1, u1] * fu
-    return top * (1 - fv) + bot * fv
+    u, v = np.broadcast_arrays(np.asarray(cols_px, np.float64), np.asarray(rows_px, np.float64))
+    out = np.empty(u.shape + (2,))
+    _rays_at_kernel(grid, np.ascontiguousarray(u).ravel(), np.ascontiguousarray(v).ravel(),
+                    out.reshape(-1, 2))
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _rays_at_kernel(grid, u_px, v_px, out):
+    """Bilinear interpolation of ``grid`` (H, W, 2) at (u, v), clamped to the image, into
+    ``out`` (N, 2); the same operations in the same order as the NumPy expression
+    ``(g00·(1 − fu) + g01·fu)·(1 − fv) + (g10·(1 − fu) + g11·fu)·fv``."""
+    H, W = grid.shape[0], grid.shape[1]
+    for i in range(len(u_px)):
+        u, v = u_px[i], v_px[i]
+        if not (math.isfinite(u) and math.isfinite(v)):
+            out[i, 0] = np.nan
+            out[i, 1] = np.nan
+            continue
+        u = min(max(u, 0.0), W - 1.0)
+        v = min(max(v, 0.0), H - 1.0)
+        u0 = min(int(math.floor(u)), W - 2) if W > 1 else 0
+        v0 = min(int(math.floor(v)), H - 2) if H > 1 else 0
+        fu = u - u0
+        fv = v - v0
+        u1 = min(u0 + 1, W - 1)
+        v1 = min(v0 + 1, H - 1)
+        for k in range(2):
+            top = grid[v0, u0, k] * (1 - fu) + grid[v0, u1, k] * fu
+            bot = grid[v1, u0, k] * (1 - fu) + grid[v1, u1, k] * fu
+            out[i, k] = top * (1 - fv) + bot * fv
 
 
 def _check_hline(hline: HLine, rig: Rig) -> np.ndarray:

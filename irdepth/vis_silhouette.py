@@ -46,6 +46,7 @@ import numpy as np
 
 from irdepth.errors import InputError
 from irdepth.project import line_spacing_px
+from irdepth.silhouette import frame_median
 
 __all__ = ["VisBackground", "vis_background", "adapt_to_sequence", "vis_silhouette", "ir_support",
            "grow_support_rows"]
@@ -106,7 +107,7 @@ def vis_background(frames: np.ndarray, *, noise_floor_dn: float = 1.0,
                          f"shape {np.asarray(frames).shape}")
     f = f.astype(np.float32)
     b = f.shape[0]
-    med = np.median(f, axis=0) if b > 1 else f[0]
+    med = frame_median(f) if b > 1 else f[0]
     if b > 1:
         dev = np.abs(f - med[None])
         sigma = 1.4826 * float(np.median(dev)) * np.sqrt(b / (b - 1.0))
@@ -203,7 +204,7 @@ def adapt_to_sequence(model: VisBackground, frames, *, min_offset_dn: float = 0.
     Ea = np.ascontiguousarray(E + offset[None, None, :], np.float32)
     allowance = None
     if f.shape[0] >= 3:
-        M = np.median(np.linalg.norm(D - offset[None, None, None, :], axis=3), axis=0)
+        M = frame_median(np.linalg.norm(D - offset[None, None, None, :], axis=3))
         k = np.ones((int(edge_px), int(edge_px)), np.uint8)
         R = (cv2.dilate(E, k) - cv2.erode(E, k)).max(axis=2)
         flat = R < float(min_edge_dn)

@@ -118,3 +118,23 @@ def test_fit_warm_start_keeps_the_model():
     full = fit_sweep(t[ok], meas[ok], fy_px=fy, nominal_period_frames=FPS / 2.0)
     assert m0 is not None and warm is not None and full is not None
     assert np.max(np.abs(warm.beta(t) - full.beta(t))) * fy < 0.01
+
+
+def test_rays_at_interpolates_the_ray_grid():
+    """At pixel centres the rays are the grid's, exactly; half-way between four centres their
+    mean; positions outside the image are clamped to its border; a position that is not finite
+    gives NaN."""
+    from irdepth.hplane import rays_at
+
+    rig = default_rig(W, H)
+    grid = rig.ir_camera.ray_grid()
+    rng = np.random.default_rng(2)
+    r, c = rng.integers(0, H, 50), rng.integers(0, W, 50)
+    np.testing.assert_array_equal(rays_at(rig, c.astype(float), r.astype(float)), grid[r, c])
+    r, c = rng.integers(0, H - 1, 50), rng.integers(0, W - 1, 50)
+    mid = (grid[r, c] + grid[r + 1, c] + grid[r, c + 1] + grid[r + 1, c + 1]) / 4
+    np.testing.assert_allclose(rays_at(rig, c + 0.5, r + 0.5), mid, rtol=0, atol=1e-12)
+    out = rays_at(rig, np.array([-3.0, W + 7.0, 5.0, np.nan]), np.array([-1.0, H + 2.0, np.inf, 3.0]))
+    np.testing.assert_array_equal(out[0], grid[0, 0])
+    np.testing.assert_array_equal(out[1], grid[H - 1, W - 1])
+    assert np.isnan(out[2:]).all()
