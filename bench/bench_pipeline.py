@@ -4,7 +4,9 @@ usage:
   python bench/bench_pipeline.py [--rec REC] [--frames 300] [--scene walk] [--memory]
 
 Without --rec it simulates a recording of --frames IR frames (cached under /tmp). It prints:
-  * offline and causal throughput in IR frames/s and per-stage milliseconds per IR frame;
+  * offline and causal throughput in IR frames/s, the process's CPU time, and per-stage
+    milliseconds per IR frame, wall and CPU time of the thread that runs the stage (the CPU
+    figures hold on a shared machine, where the wall figures include waiting for a core);
   * the I/O floor: the time to only read and decode the same IR and VIS frames, and the ratio
     pipeline time ÷ decode time (goal ≤ 3);
   * causal per-frame latency (50th/99th percentile; goal < 33 ms at the 99th): the time between
@@ -42,7 +44,7 @@ def decode_floor(rec_path: Path) -> dict:
     from irdepth.recording import Recording
 
     rec = Recording(rec_path)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in rec.iter_ir():
         pass
     t_ir = time.perf_counter() - t0
@@ -50,7 +52,8 @@ def decode_floor(rec_path: Path) -> dict:
     for _ in rec.iter_vis():
         pass
     t_vis = time.perf_counter() - t0
-    return dict(decode_s=t_ir + t_vis, decode_ir_s=t_ir, decode_vis_s=t_vis, n_ir=rec.n_ir, n_vis=rec.n_vis)
+    return dict(decode_s=t_ir + t_vis, decode_ir_s=t_ir, decode_vis_s=t_vis,
+                decode_cpu_s=time.process_time() - c0, n_ir=rec.n_ir, n_vis=rec.n_vis)
 
 
 def run_once(rec_path: Path, causal: bool) -> dict:
@@ -70,11 +73,15 @@ def run_once(rec_path: Path, causal: bool) -> dict:
     with tempfile.TemporaryDirectory() as d:
         out = OutputWriter(Path(d) / "out")
         t0 = time.perf_counter()
+        c0 = time.process_time()
         last[0] = t0
         s = reconstruct(rec, out, config=ReconstructConfig(causal=causal, preview=False), on_frame=tick)
         dt = time.perf_counter() - t0
+        cpu = time.process_time() - c0
     lat_ms = 1e3 * np.asarray(lat[3:] if len(lat) > 5 else lat)
-    return dict(seconds=dt, ir_fps=rec.n_ir / dt, stage_ms_per_ir_frame=s["stage_ms_per_ir_frame"],
+    return dict(seconds=dt, ir_fps=rec.n_ir / dt, cpu_seconds=cpu,
+                stage_ms_per_ir_frame=s["stage_ms_per_ir_frame"],
+                stage_cpu_ms_per_ir_frame=s["stage_cpu_ms_per_ir_frame"],
                 latency_ms_p50=float(np.percentile(lat_ms, 50)), latency_ms_p99=float(np.percentile(lat_ms, 99)))
 
 
@@ -133,13 +140,15 @@ def main() -> None:
         r = run_once(rec, mode == "causal")
         r["pipeline_over_decode"] = r["seconds"] / floor["decode_s"]
         res[mode] = r
-        stages = ", ".join(f"{k} {v:.1f}" for k, v in sorted(r["stage_ms_per_ir_frame"].items(), key=lambda kv: -kv[1]))
-        print(f"{mode:8s} {r['ir_fps']:6.1f} IR frames/s ({r['seconds']:.1f} s for {floor['n_ir']} frames); "
-              f"pipeline/decode = {r['pipeline_over_decode']:.2f}; per-frame latency p50 {r['latency_ms_p50']:.1f} ms, "
-              f"p99 {r['latency_ms_p99']:.1f} ms")
-        print(f"         ms per IR frame: {stages}")
+        cpu = r["stage_cpu_ms_per_ir_frame"]
+        stages = ", ".join(f"{k} {v:.1f}/{cpu.get(k, float('nan')):.1f}"
+                           for k, v in sorted(r["stage_ms_per_ir_frame"].items(), key=lambda kv: -kv[1]))
+        print(f"{mode:8s} {r['ir_fps']:6.1f} IR frames/s ({r['seconds']:.1f} s for {floor['n_ir']} frames, "
+              f"{r['cpu_seconds']:.1f} s CPU); pipeline/decode = {r['pipeline_over_decode']:.2f}; "
+              f"per-frame latency p50 {r['latency_ms_p50']:.1f} ms, p99 {r['latency_ms_p99']:.1f} ms")
+        print(f"         ms per IR frame, wall/CPU of the stage's thread: {stages}")
     print(f"I/O floor: decode {floor['n_ir']} IR + {floor['n_vis']} VIS frames in {floor['decode_s']:.2f} s "
-          f"({floor['n_ir'] / floor['decode_s']:.0f} IR frames/s incl. VIS)")
+          f"({floor['decode_cpu_s']:.2f} s CPU; {floor['n_ir'] / floor['decode_s']:.0f} IR frames/s incl. VIS)")
     if a.memory:
         long = long_copy(rec, 10 * floor["n_ir"])
         m_short, m_long = peak_rss_mb(rec), peak_rss_mb(long)

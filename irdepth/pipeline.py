@@ -95,8 +95,11 @@ class ReconstructConfig:
 
 
 class _Timer:
+    """Wall and CPU time (of the thread that runs it) per stage, milliseconds."""
+
     def __init__(self):
         self.ms = defaultdict(float)
+        self.cpu_ms = defaultdict(float)
         self.n = defaultdict(int)
 
     def __call__(self, name: str):
@@ -109,9 +112,11 @@ class _Span:
 
     def __enter__(self):
         self.t0 = time.perf_counter()
+        self.c0 = time.thread_time()
 
     def __exit__(self, *a):
         self.t.ms[self.name] += 1e3 * (time.perf_counter() - self.t0)
+        self.t.cpu_ms[self.name] += 1e3 * (time.thread_time() - self.c0)
         self.t.n[self.name] += 1
 
 
@@ -475,6 +480,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     icfg = dataclasses.replace(config.identify, causal=config.causal)
     timer = _Timer()
     t_start = time.perf_counter()
+    c_start = time.process_time()
 
     with timer("background"):
         bg_frames = rec.background_ir()
@@ -677,6 +683,8 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         config=dataclasses.asdict(config), laser_height_px=laser_h,
         laser_height_measured=laser_h_measured, capture=tune, seconds=elapsed, ir_fps=n_ir / elapsed if elapsed > 0 else None,
         stage_ms_per_ir_frame={k: v / n_ir for k, v in timer.ms.items()},
+        stage_cpu_ms_per_ir_frame={k: v / n_ir for k, v in timer.cpu_ms.items()},
+        cpu_seconds=time.process_time() - c_start,
         totals=_totals(per_frame), frames=per_frame)
     out.write_summary(summary)
     return summary
