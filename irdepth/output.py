@@ -20,10 +20,12 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 from pathlib import Path
 
 import cv2
+import numba
 import numpy as np
 
 from irdepth.errors import InputError
@@ -70,9 +72,26 @@ def _npz_bytes(arrays: dict) -> bytes:
 
 
 def depth_to_png16(depth_m: np.ndarray) -> np.ndarray:
-    """Depth in metres (0 or NaN = unknown) → uint16 millimetres, clipped to 65535."""
-    d = np.nan_to_num(np.asarray(depth_m, np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-    return np.clip(np.round(d * 1000.0), 0, 65535).astype(np.uint16)
+    """Depth in metres (0 or NaN = unknown) → uint16 millimetres (rounded half to even),
+    clipped to 65535; a depth that is not finite gives 0."""
+    d = np.asarray(depth_m)
+    if d.dtype.kind != "f":
+        d = d.astype(np.float64)
+    out = np.empty(d.shape, np.uint16)
+    _mm16_kernel(np.ascontiguousarray(d).ravel(), out.ravel())
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _mm16_kernel(d, out):
+    """out = clip(rint(1000·d), 0, 65535) in float64, 0 where d is not finite (one pass for
+    what ``np.clip(np.round(np.nan_to_num(d) * 1000), 0, 65535)`` computes in five)."""
+    for i in range(len(d)):
+        x = np.float64(d[i])
+        if not math.isfinite(x):
+            out[i] = 0
+        else:
+            out[i] = np.uint16(np.rint(min(max(x * 1000.0, 0.0), 65535.0)))
 
 
 class OutputWriter:

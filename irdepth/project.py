@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Mapping
 
+import numba
 import numpy as np
 
 from irdepth.errors import InputError
@@ -151,14 +152,41 @@ def line_spacing_px(sparse_depth_m: np.ndarray, *, default_px: float = 8.0) -> f
     which a slanted line makes within itself, are ignored). ``default_px`` if there are fewer
     than 10 gaps.
     """
-    has = np.asarray(sparse_depth_m) > 0
-    r, c = np.nonzero(has)  # row-major: sorted by row, then column
-    if len(r) < 2:
-        return float(default_px)
-    same = r[1:] == r[:-1]
-    gaps = (c[1:] - c[:-1])[same]
-    gaps = gaps[gaps > 1]
+    a = np.asarray(sparse_depth_m)
+    if a.ndim == 2 and a.dtype.kind in "biuf":
+        gaps = _row_gaps(np.ascontiguousarray(a.view(np.uint8) if a.dtype == bool else a))
+    else:
+        r, c = np.nonzero(a > 0)  # row-major: sorted by row, then column
+        same = r[1:] == r[:-1]
+        gaps = (c[1:] - c[:-1])[same]
+        gaps = gaps[gaps > 1]
     return float(np.median(gaps)) if len(gaps) >= 10 else float(default_px)
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_gaps(img):
+    """Column gaps of more than one pixel between consecutive positive samples of each row, in
+    row-major order, int64 (what ``np.diff`` of ``np.nonzero(img > 0)`` within rows gives)."""
+    h, w = img.shape
+    n = 0
+    for i in range(h):
+        prev = -1
+        for j in range(w):
+            if img[i, j] > 0:
+                if prev >= 0 and j - prev > 1:
+                    n += 1
+                prev = j
+    out = np.empty(n, np.int64)
+    n = 0
+    for i in range(h):
+        prev = -1
+        for j in range(w):
+            if img[i, j] > 0:
+                if prev >= 0 and j - prev > 1:
+                    out[n] = j - prev
+                    n += 1
+                prev = j
+    return out
 
 
 @dataclass(frozen=True)

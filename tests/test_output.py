@@ -68,3 +68,13 @@ def test_reader_refuses_an_unfinished_reconstruction(tmp_path):
     w.write_summary(dict(complete=False, error="stopped"))
     with pytest.raises(InputError, match="did not complete \\(stopped\\)"):
         ReconstructionReader(tmp_path / "o")
+
+
+def test_depth_to_millimetres_rounds_clips_and_zeroes():
+    """Millimetres rounded half to even, clipped to [0, 65535]; NaN and ±inf give 0; float32
+    and float64 alike."""
+    d = np.array([0.0, 0.0005, 0.0015, 1.2344, 1.2346, -0.3, 65.535, 65.6, 1e9, np.nan, np.inf, -np.inf])
+    want = np.array([0, 0, 2, 1234, 1235, 0, 65535, 65535, 65535, 0, 0, 0], np.uint16)
+    np.testing.assert_array_equal(depth_to_png16(d), want)
+    d32 = np.array([[1.5, np.nan], [2.25, 70.0]], np.float32)
+    np.testing.assert_array_equal(depth_to_png16(d32), np.array([[1500, 0], [2250, 65535]], np.uint16))
