@@ -86,6 +86,14 @@ def test_live_with_a_short_delay_keeps_most_of_the_offline_identification(rec_pa
     assert cli_main(["reconstruct", str(rec_path), "-o", str(tmp_path / "e"), "--lag-frames", "-1", "-q"]) == 2
 
 
+def test_no_motion_switches_the_motion_step_off(rec_path, tmp_path):
+    assert cli_main(["reconstruct", str(rec_path), "-o", str(tmp_path / "m"), "--no-motion",
+                     "--frames", "0:9", "-q"]) == 0
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert s["config"]["identify"]["motion"] is False
+    assert all(c["by_method"].get("motion", 0) == 0 for c in s["frames"])
+
+
 def test_frame_range(rec_path, tmp_path):
     assert cli_main(["reconstruct", str(rec_path), "-o", str(tmp_path / "r"), "--frames", "6:13", "-q"]) == 0
     s = json.loads((tmp_path / "r" / "summary.json").read_text())

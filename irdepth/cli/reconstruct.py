@@ -25,6 +25,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--keep-shadow", action="store_true", help="do not remove the cast shadow from the VIS silhouette")
     p.add_argument("--no-catalogue", action="store_true", help="switch off the learned V-plane catalogue")
     p.add_argument("--no-sweep-prediction", action="store_true", help="switch off β prediction when the strip is hidden")
+    p.add_argument("--no-motion", action="store_true",
+                   help="switch off the motion step (lines identified from the neighbouring frame's depth; "
+                        "faster, fewer lines identified on moving limbs)")
     p.add_argument("--laser-height", type=float, default=None,
                    help="laser band height in IR pixels (default: measured on the first 30 frames)")
     p.add_argument("--ply", action="store_true", help="write a coloured point cloud per VIS frame (OUT/cloud/)")
@@ -65,6 +68,8 @@ def config_from_args(args):
         changes["catalogue"] = False
     if args.no_sweep_prediction and hasattr(ic, "sweep_prediction"):
         changes["sweep_prediction"] = False
+    if args.no_motion:
+        changes["motion"] = False
     if args.lag_frames is not None:
         if args.lag_frames < 0:
             raise InputError(f"--lag-frames: must be 0 or more, got {args.lag_frames}")
