@@ -81,7 +81,7 @@ def run_once(rec_path: Path, causal: bool) -> dict:
     lat_ms = 1e3 * np.asarray(lat[3:] if len(lat) > 5 else lat)
     return dict(seconds=dt, ir_fps=rec.n_ir / dt, cpu_seconds=cpu,
                 stage_ms_per_ir_frame=s["stage_ms_per_ir_frame"],
-                stage_cpu_ms_per_ir_frame=s["stage_cpu_ms_per_ir_frame"],
+                stage_cpu_ms_per_ir_frame=s.get("stage_cpu_ms_per_ir_frame", {}),  # older trees: none
                 latency_ms_p50=float(np.percentile(lat_ms, 50)), latency_ms_p99=float(np.percentile(lat_ms, 99)))
 
 
