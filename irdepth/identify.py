@@ -344,6 +344,12 @@ class IdentifyConfig:
     0.963 / 0.38 % / 0.960, running 0.474 / 3.37 % / 0.458 → 0.571 / 3.54 % / 0.551; occlude
     (4 s) 0.890 / 1.59 % → 0.908 / 1.68 %; dense p90 of the walk 37 → 32 mm. Cost: about 50 ms
     per IR frame offline (the pass runs on every solve of the window), NumPy only."""
+    motion_causal: bool = False
+    """The motion step in causal mode too. Off by default: with only the past to check it, a
+    wrong plane it picks is tracked on and never corrected. Measured (causal, detected
+    features, 4 s captures; identified / gross / identified and not gross): occlude 0.771 /
+    2.65 % / 0.750 without, 0.780 / 4.65 % / 0.743 with; walk 0.670 / 2.48 % / 0.653 without,
+    0.701 / 2.89 % / 0.681 with."""
     motion_max_shift_px: int = 40
     """Largest sideways shift of the subject between frames searched, pixels."""
     motion_margin_px: int = 24
@@ -1468,7 +1474,7 @@ class Identifier:
             self._forward(W, METHOD_INTER_AGAIN)
             if not cfg.causal:
                 self._backward(W, METHOD_INTER_AGAIN)
-        if cfg.motion and self.catalogue is not None:
+        if cfg.motion and self.catalogue is not None and (cfg.motion_causal or not cfg.causal):
             self._motion_pass(W)
         if cfg.spike_check:
             for f in W:

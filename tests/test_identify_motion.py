@@ -66,16 +66,19 @@ def test_motion_step_gains_correct_pixels_on_a_run(run):
 
 
 def test_motion_step_causal_uses_only_past_frames(run):
-    """Live mode: the step still gains (from the previous frame alone), and a frame's result
-    does not depend on the frames after it."""
+    """Live mode with ``motion_causal`` (off by default): the step still gains (from the
+    previous frame alone), and a frame's result does not depend on the frames after it;
+    by default the causal result is the one without the step."""
     rec, feats = run
     c0, _, _ = _figures(rec, identify_sequence(rec.rig, feats, IdentifyConfig(motion=False, causal=True)))
-    full = identify_sequence(rec.rig, feats, IdentifyConfig(causal=True))
+    full = identify_sequence(rec.rig, feats, IdentifyConfig(causal=True, motion_causal=True))
     c1, _, _ = _figures(rec, full)
     assert c1 > c0, (c0, c1)
-    part = identify_sequence(rec.rig, feats[:10], IdentifyConfig(causal=True))
+    part = identify_sequence(rec.rig, feats[:10], IdentifyConfig(causal=True, motion_causal=True))
     for a, b in zip(part, full[:10]):
         np.testing.assert_array_equal(a.alpha, b.alpha)
+    default = identify_sequence(rec.rig, feats, IdentifyConfig(causal=True))
+    assert _figures(rec, default)[0] == c0
 
 
 def test_silhouette_shift_is_the_subject_moving_sideways():
