@@ -1767,6 +1767,10 @@ class Identifier:
     def _depth_rows(self, g: _Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The identified pixels of frame ``g``, sorted by (row, column): row, column, depth,
         hops."""
+        state = (g.alpha.tobytes(), g.hops.tobytes())
+        cached = getattr(g, "depth_rows_cache", None)
+        if cached is not None and cached[0] == state:
+            return cached[1]
         o = getattr(g, "rc_order", None)
         if o is None:
             o = g.rc_order = np.lexsort((g.p_col, g.p_row))
@@ -1777,7 +1781,9 @@ class Identifier:
             z = self.rig.sx_m / (g.p_vx[o] + a[ok])
         good = np.isfinite(z) & (z > 0)
         o = o[good]
-        return g.p_row[o], g.p_col[o], z[good], g.hops[g.p_line[o]]
+        out = (g.p_row[o], g.p_col[o], z[good], g.hops[g.p_line[o]])
+        g.depth_rows_cache = (state, out)
+        return out
 
     @staticmethod
     def _depth_at(ref, rows: np.ndarray, cols: np.ndarray, max_gap_px: float
