@@ -9,8 +9,11 @@ Interpolators, by name (:data:`DENSIFY_METHODS`; :func:`densify` fails loudly on
 
 ``rowwise``
     Per image row, per run of silhouette pixels: linear between neighbouring samples; two
-    neighbours whose depths differ by more than ``max_jump_m`` (plus ``max_slope`` per pixel of
-    gap) are not joined (a depth edge) — each side keeps its own surface up to the split, the
+    neighbours are not joined (a depth edge) where their depths differ by more than
+    ``max_jump_m`` (plus ``max_slope`` per pixel of gap) and the samples on each side, their
+    slope continued across the gap, do not predict the change (a steep rim continues its
+    neighbours' trend, a jump between two surfaces does not) — each side keeps its own
+    surface up to the split, the
     strongest colour edge between them when ``rgb`` is given, else the midpoint. From a surface
     piece's outermost sample to its bound the depth is extrapolated; where the bound is an
     occluding contour (the silhouette's edge, the near side of a depth edge) the surface turns
@@ -169,18 +172,74 @@ def _cylinder(out, i, lo, hi, c0, z0, fx_px, max_extrap_m):
 
 
 @numba.njit(cache=True, nogil=True)
-def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap, max_px, max_gap,
+def _plain_joined(c, z, k, jt):
+    """Samples k and k + 1 are one surface by the plain test |Δz| ≤ jt[0] + jt[1]·gap."""
+    return abs(z[k + 1] - z[k]) <= jt[0] + jt[1] * (c[k + 1] - c[k])
+
+
+@numba.njit(cache=True, nogil=True)
+def _explains(q, a, jt):
+    """A side whose own slope, continued across the gap, predicts the depth change q (from its
+    sample at the gap to the far sample) explains the actual change a of the same sign if a
+    convex surface can: receding (q > 0, towards an occluding contour, where the slope
+    grows) a ≤ (1 + jt[3])·q + jt[2]; approaching (q < 0, away from a contour, where the
+    slope flattens) |a| ≤ |q| + jt[2]."""
+    if q * a <= 0.0:
+        return False
+    if q > 0.0:
+        return a <= (1.0 + jt[3]) * q + jt[2]
+    return -a <= -q + jt[2]
+
+
+@numba.njit(cache=True, nogil=True)
+def _joined(c, z, k, left_joined, jt):
+    """Samples k and k + 1 of a row (columns c, depths z) lie on one surface.
+
+    ``jt`` = (max_jump_m, max_slope, explained_m, explained_ratio, max_explained_m,
+    max_explained_slope, explained_reach, lone_jump_m, lone_slope). A change |Δz| ≤ jt[0] + jt[1]·gap is one surface,
+    one above jt[4] + jt[5]·gap a depth edge. In between, the sides judge: the pair (k − 1, k)
+    if it was joined (``left_joined``) and the pair (k + 1, k + 2) if it passes the plain
+    test; each continues its own slope across the gap (over at most jt[6] times its own
+    width) and must explain the change (:func:`_explains`). One surface if every side that
+    judges explains it; if none judges, |Δz| ≤ jt[7] + jt[8]·gap decides. A steep but continuous surface — a sphere's or a
+    limb's rim, whose samples recede ever faster towards the contour — continues both
+    neighbours' trends; a jump between two surfaces (an arm in front of the torso) is what
+    the far surface's own trend does not predict.
+    """
+    g = c[k + 1] - c[k]
+    dz = z[k + 1] - z[k]
+    if abs(dz) <= jt[0] + jt[1] * g:
+        return True
+    if abs(dz) > jt[4] + jt[5] * g:
+        return False
+    judged = False
+    if left_joined and k >= 1:
+        b = c[k] - c[k - 1]
+        if not _explains((z[k] - z[k - 1]) / b * min(g, jt[6] * b), dz, jt):
+            return False
+        judged = True
+    if k + 2 < len(c) and _plain_joined(c, z, k + 1, jt):
+        b = c[k + 2] - c[k + 1]
+        if not _explains(-(z[k + 2] - z[k + 1]) / b * min(g, jt[6] * b), -dz, jt):
+            return False
+        judged = True
+    return judged or abs(dz) <= jt[7] + jt[8] * g
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_run(out, edges, i, lo, hi, z, c, rgb, edge_rows, jt, extrap, max_px, max_gap,
               max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, contour_fit_m, contour_px):
     """Fill out[i, lo:hi+1], one run of silhouette pixels, from its samples (columns c, sorted).
 
-    The samples fall into surface pieces where neighbours differ by more than the jump test
-    (or are more than ``max_gap`` > 0 apart); inside a piece the depth is linear between
+    The samples fall into surface pieces where neighbours fail the jump test (:func:`_joined`,
+    thresholds ``jt``) or are more than ``max_gap`` > 0 apart; inside a piece the depth is linear between
     samples; each piece is extrapolated (mode ``extrap``, at most ``max_px`` > 0 pixels) to its
     bounds: the run's ends, or the split between two pieces (if ``rgb`` is not empty, the
     column of the largest colour step ‖I(u) − I(u − 1)‖² summed over ``edge_rows`` rows above
     and below, else the midpoint; two pieces too far apart are not extended towards each
     other). Run ends away from the image border, and the nearer side of a
-    split, are occluding contours (mode _CONTOUR if ``extrap`` is _CONTOUR).
+    split, are occluding contours (mode _CONTOUR if ``extrap`` is _CONTOUR). ``edges[i, u]``
+    is set to 1 where a depth edge splits the row between u − 1 and u.
     """
     n = len(c)
     w = out.shape[1]
@@ -192,7 +251,7 @@ def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap,
     while k < n:
         s = k
         while k + 1 < n and (max_gap <= 0 or c[k + 1] - c[k] <= max_gap) and \
-                abs(z[k + 1] - z[k]) <= max_jump + max_slope * (c[k + 1] - c[k]):
+                _joined(c, z, k, k > s, jt):
             c0, c1 = c[k], c[k + 1]
             for j in range(c0, c1):
                 out[i, j] = z[k] + (j - c0) / (c1 - c0) * (z[k + 1] - z[k])
@@ -223,6 +282,7 @@ def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap,
                     if g > best:
                         best = g
                         split = j
+            edges[i, split] = 1
             right_bound = split - 1
             right_mode = cont if z[e] < z[e + 1] else flat
             next_bound = split
@@ -251,11 +311,11 @@ def _fill_run(out, i, lo, hi, z, c, rgb, edge_rows, max_jump, max_slope, extrap,
 
 
 @numba.njit(cache=True, nogil=True)
-def _rowwise_kernel(mask, samples, rgb, edge_rows, max_jump, max_slope, extrap, max_px, max_gap,
+def _rowwise_kernel(mask, samples, rgb, edge_rows, jt, extrap, max_px, max_gap,
                     max_extrap_m, fx_px, min_contour_slope, max_cylinder_m, contour_fit_m,
-                    contour_px, out):
+                    contour_px, out, edges):
     """Row pass: ``out`` receives the interpolated depth of every run with a sample; pixels it
-    does not reach keep their value."""
+    does not reach keep their value; ``edges`` marks the depth edges (see :func:`_fill_run`)."""
     h, w = mask.shape
     cbuf = np.empty(w, np.int64)
     zbuf = np.empty(w, np.float64)
@@ -275,8 +335,8 @@ def _rowwise_kernel(mask, samples, rgb, edge_rows, max_jump, max_slope, extrap, 
                 j += 1
             hi = j - 1
             if n > 0:
-                _fill_run(out, i, lo, hi, zbuf[:n], cbuf[:n], rgb, edge_rows, max_jump,
-                          max_slope, extrap, max_px, max_gap, max_extrap_m, fx_px,
+                _fill_run(out, edges, i, lo, hi, zbuf[:n], cbuf[:n], rgb, edge_rows, jt,
+                          extrap, max_px, max_gap, max_extrap_m, fx_px,
                           min_contour_slope, max_cylinder_m, contour_fit_m, contour_px)
 
 
@@ -607,13 +667,18 @@ def _nearest_fill(filled: np.ndarray, mask: np.ndarray, max_iter: int) -> np.nda
 
 def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.ndarray | None = None,
                     confidence: np.ndarray | None = None, focal_px: float | None = None,
-                    max_jump_m: float = 0.08, max_slope: float = 0.005,
+                    max_jump_m: float = 0.06, max_slope: float = 0.003,
+                    explained_m: float = 0.01, explained_ratio: float = 1.5,
+                    explained_reach: float = 2.0,
+                    max_explained_m: float = 0.15, max_explained_slope: float = 0.01,
+                    lone_jump_m: float = 0.08, lone_slope: float = 0.005,
                     extrapolate: str = "auto", max_extrapolate_m: float = 0.1,
                     min_contour_slope: float = 0.15, contour_fit_m: float = 0.01,
                     max_cylinder_m: float = 0.25,
                     max_extrapolate_lines: float | None = 1.0, max_contour_lines: float = 1.5,
                     column_pass: bool = True, max_column_gap_lines: float = 4.0,
-                    fill_iterations: int = 64, edge_rows: int = 4) -> np.ndarray:
+                    fill_iterations: int = 64, edge_rows: int = 4,
+                    _return_edges: bool = False) -> np.ndarray:
     """Row-wise linear interpolation between the lines, with a depth-jump test (``rowwise``).
 
     Three passes. (1) Along each row, per run of silhouette pixels: linear between neighbouring
@@ -642,11 +707,31 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
     focal_px : float, optional
         The VIS camera's fx in pixels (``rig.vis_camera.fx_px``): the metric scale that the
         occluding-contour extrapolation needs.
-    max_jump_m : float, default 0.08
-        Neighbouring samples of a row whose depths differ by more than
-        ``max_jump_m + max_slope · gap_px`` are not joined (a depth edge), metres.
-    max_slope : float, default 0.005
-        Depth change per pixel of gap that is still one surface, metres per pixel.
+    max_jump_m : float, default 0.06
+        Neighbouring samples of a row whose depths differ by at most
+        ``max_jump_m + max_slope · gap_px`` are one surface, metres.
+    max_slope : float, default 0.003
+        Depth change per pixel of gap that is always one surface, metres per pixel.
+    explained_m, explained_ratio, explained_reach : float, default 0.01, 1.5, 2.0
+        A larger change Δz (up to ``max_explained_m``) is judged by the sides' own trends:
+        the pair of samples beyond each end of the gap (a pair of one surface) continues its
+        slope across the gap — over at most ``explained_reach`` times its own width — and
+        predicts a change q. Where the pair recedes into the gap (towards an occluding
+        contour, where a convex surface's slope grows) it explains Δz of q's sign up to
+        (1 + ``explained_ratio``)·|q| + ``explained_m``; where it approaches (away from a
+        contour, where the slope flattens) up to |q| + ``explained_m``. The gap is one
+        surface if every side that judges explains it; where neither side can judge (a face
+        or a limb with two samples in the row), the lone-pair bound below decides. A steep but continuous surface — a sphere's or a limb's
+        rim, whose samples recede ever faster towards the contour — continues its
+        neighbours' trend; a jump between two surfaces (an arm in front of the torso) is
+        what the far surface's own trend does not predict.
+    max_explained_m, max_explained_slope : float, default 0.15, 0.01
+        A change above ``max_explained_m + max_explained_slope · gap_px`` is a depth edge
+        whatever the sides predict, metres and metres per pixel.
+    lone_jump_m, lone_slope : float, default 0.08, 0.005
+        A pair that no side judges is one surface if its change is at most
+        ``lone_jump_m + lone_slope · gap_px`` (a steep face crossed by two or three lines
+        only, such as a box's side), metres and metres per pixel.
     extrapolate : {"auto", "contour", "linear", "nearest"}, default "auto"
         From a surface piece's outermost sample to its bound. ``"contour"``: at the
         silhouette's edge and on the near side of a depth edge the surface is an occluding
@@ -716,12 +801,17 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
     creach = int(round(max_contour_lines * spacing)) if max_contour_lines and reach else 0
     col = np.zeros((0, 0, 3), np.uint8) if rgb is None else np.ascontiguousarray(rgb)
     er = int(edge_rows)
-    jump, slope, dz = float(max_jump_m), float(max_slope), float(max_extrapolate_m)
+    jt = np.array([max_jump_m, max_slope, explained_m, explained_ratio, max_explained_m,
+                   max_explained_slope, explained_reach, lone_jump_m, lone_slope], np.float64)
+    dz = float(max_extrapolate_m)
     fx = float(focal_px or 0.0)
     out = np.zeros(z.shape, np.float64)
+    edges = np.zeros(z.shape, np.uint8)
     # Row pass, reaching at most `reach` pixels beyond a piece's outermost sample
-    _rowwise_kernel(m, z, col, er, jump, slope, modes[extrapolate], reach, 0, dz, fx,
-                    float(min_contour_slope), float(max_cylinder_m), float(contour_fit_m), creach, out)
+    _rowwise_kernel(m, z, col, er, jt, modes[extrapolate], reach, 0, dz, fx,
+                    float(min_contour_slope), float(max_cylinder_m), float(contour_fit_m), creach,
+                    out, edges)
+    scratch = np.zeros(z.shape, np.uint8)
     empty = (m > 0) & (out <= 0)
     # Column pass: rows where a line dropped out, between filled rows above and below
     if column_pass and empty.any():
@@ -729,19 +819,22 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
         gap = int(round(max_column_gap_lines * spacing))
         # (no extrapolation here, so no split position and no colour needed)
         _rowwise_kernel(np.ascontiguousarray(m.T), out_t.copy(), np.zeros((0, 0, 3), np.uint8),
-                        0, jump, slope, _NONE, 0, max(gap, 1), dz, 0.0, 0.0, 0.0, 0.0, 0, out_t)
+                        0, jt, _NONE, 0, max(gap, 1), dz, 0.0, 0.0, 0.0, 0.0, 0, out_t,
+                        np.zeros(out_t.shape, np.uint8))
         out = np.ascontiguousarray(out_t.T)
         empty = (m > 0) & (out <= 0)
     # Second row pass without a reach limit: wide regions without lines (the stripe light's
     # shadow) from the filled pixels beside them, holding their depth
     if empty.any() and reach > 0:
         out2 = out.copy()
-        _rowwise_kernel(m, out, col, er, jump, slope, _NEAREST, 0, 0, dz, 0.0, 0.0, 0.0, 0.0, 0, out2)
+        _rowwise_kernel(m, out, col, er, jt, _NEAREST, 0, 0, dz, 0.0, 0.0, 0.0, 0.0, 0, out2,
+                        scratch)
         out[empty] = out2[empty]
         empty = (m > 0) & (out <= 0)
     if fill_iterations > 0 and empty.any():
         out = _nearest_fill(out, m > 0, fill_iterations)
-    return out.astype(np.float32)
+    out = out.astype(np.float32)
+    return (out, edges > 0) if _return_edges else out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -830,8 +923,8 @@ def _membrane_cg(ids, w_data, w_right, w_down, width, b, x, tol, max_iter):
 def densify_membrane(sparse_depth_m: np.ndarray, mask: np.ndarray, *,
                      rgb: np.ndarray | None = None, confidence: np.ndarray | None = None,
                      smoothness: float = 0.2, vertical_weight: float = 1.0,
-                     prior_weight: float = 0.02, max_jump_m: float = 0.08,
-                     max_slope: float = 0.005, colour_sigma_dn: float | None = None,
+                     prior_weight: float = 0.02, max_step_m: float = 0.085,
+                     colour_sigma_dn: float | None = None,
                      tol: float = 1e-3, max_iter: int = 40, **rowwise_kw) -> np.ndarray:
     """Membrane (Laplace) solve inside the silhouette, samples as soft constraints (``membrane``).
 
@@ -840,7 +933,8 @@ def densify_membrane(sparse_depth_m: np.ndarray, mask: np.ndarray, *,
     1 if none is given), r the ``rowwise`` result (a weak prior that keeps its
     occluding-contour profile at the silhouette's edge, where a membrane alone goes flat), and
     4-neighbour pairs weighted c_pq = 1 along rows, ``vertical_weight`` along columns, 0
-    across the depth edges of the row pass. Solved matrix-free by Jacobi-preconditioned
+    across the depth edges of the row pass (where it split a row, and where its result steps
+    by more than ``max_step_m`` between neighbours). Solved matrix-free by Jacobi-preconditioned
     conjugate gradients from r.
 
     Parameters
@@ -854,9 +948,9 @@ def densify_membrane(sparse_depth_m: np.ndarray, mask: np.ndarray, *,
     prior_weight : float, default 0.02
         μ, the weight of the pull towards the ``rowwise`` result; it also keeps the system
         well conditioned, so that a few tens of iterations converge.
-    max_jump_m, max_slope : float
-        Neighbour pairs across which the row pass's depth jumps by more than
-        ``max_jump_m + max_slope`` are cut (depth edges); also passed to the row pass.
+    max_step_m : float, default 0.085
+        Neighbour pairs across which the row pass's depth steps by more than this are cut,
+        metres (besides the pairs across which the row pass split a row).
     colour_sigma_dn : float, optional
         If given (and ``rgb``), pair weights are multiplied by exp(−‖ΔI‖² / (2 σ_c²)).
     tol, max_iter
@@ -871,8 +965,8 @@ def densify_membrane(sparse_depth_m: np.ndarray, mask: np.ndarray, *,
     """
     z = np.asarray(sparse_depth_m, np.float64)
     m = np.asarray(mask, bool)
-    init = densify_rowwise(z, m, rgb=rgb, max_jump_m=max_jump_m, max_slope=max_slope,
-                           **rowwise_kw).astype(np.float64)
+    init, split = densify_rowwise(z, m, rgb=rgb, _return_edges=True, **rowwise_kw)
+    init = init.astype(np.float64)
     solve = m & (init > 0)  # regions without any sample stay empty
     if not solve.any():
         return init.astype(np.float32)
@@ -880,8 +974,8 @@ def densify_membrane(sparse_depth_m: np.ndarray, mask: np.ndarray, *,
     # Pair weights: to the right and downwards, 0 where the neighbour is no unknown
     w_right = np.zeros((h, w))
     w_down = np.zeros((h, w))
-    cut = max_jump_m + max_slope
-    pr = solve[:, :-1] & solve[:, 1:] & (np.abs(init[:, :-1] - init[:, 1:]) <= cut)
+    cut = float(max_step_m)
+    pr = solve[:, :-1] & solve[:, 1:] & (np.abs(init[:, :-1] - init[:, 1:]) <= cut) & ~split[:, 1:]
     pd = solve[:-1, :] & solve[1:, :] & (np.abs(init[:-1, :] - init[1:, :]) <= cut)
     w_right[:, :-1][pr] = smoothness
     w_down[:-1, :][pd] = smoothness * vertical_weight
