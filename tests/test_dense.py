@@ -390,6 +390,66 @@ def test_contour_reaches_a_bound_beyond_one_line_spacing():
     assert ring[0.0][0] >= 0.02
 
 
+# The jump test of the row pass as it was before the sides judged (a fixed bound alone)
+FIXED_JUMP_ONLY = dict(max_jump_m=0.08, max_slope=0.005, max_explained_m=0.0,
+                       max_explained_slope=0.0, lone_jump_m=0.0, lone_slope=0.0)
+PLAIN_ONLY = dict(max_explained_m=0.0, max_explained_slope=0.0, lone_jump_m=0.0, lone_slope=0.0)
+
+
+def _limb_before_plane(radius_m=0.06, z_axis_m=2.40, z_plane_m=2.45, h=30, w=120, cx=59.5):
+    """A vertical cylinder (a limb) in front of a fronto-parallel plane 5 cm behind its axis:
+    exact depth, lines every 8 columns from column 4, the limb red on a blue plane."""
+    _, limb, z_limb = _cylinder_scene(radius_m, [], h=h, w=w, cx=cx, z_axis_m=z_axis_m)
+    mask = np.zeros((h, w), bool)
+    mask[3:h - 3] = True
+    true = np.where(limb, z_limb, z_plane_m) * mask
+    sparse = np.zeros((h, w), np.float32)
+    cols = np.arange(4, w, 8)
+    sparse[3:h - 3, cols] = true[3:h - 3, cols]
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[:] = (40, 60, 200)
+    rgb[limb] = (200, 60, 40)
+    return sparse, mask, rgb, true, limb
+
+
+@pytest.mark.parametrize("method", ["rowwise", "guided"])
+def test_limb_in_front_of_a_plane_is_split_at_its_outline(method):
+    """A 12-cm limb 10 cm in front of a plane (its outermost lines at 2.348 m, the plane's at
+    2.45 m, 8 px apart): the change exceeds the plain bound, and the plane's own samples,
+    flat, do not predict it — a depth edge, placed at the colour edge, the limb's outline
+    (column 45). The fixed bound of 0.08 m + 0.005 m/px alone joined the two surfaces and
+    interpolated straight across (measured: 54 mm off at worst; split: 2.4 mm)."""
+    sparse, mask, rgb, true, limb = _limb_before_plane()
+    assert np.flatnonzero(limb[10])[[0, -1]].tolist() == [45, 74]
+    d = densify(sparse, mask, method=method, rgb=rgb, focal_px=FX_SYN)
+    assert np.abs(d - true)[mask].max() <= 0.005
+    assert np.allclose(d[3:27, 40:45], 2.45, atol=1e-3)      # the plane up to the outline
+    assert (d[3:27, 45:50] < 2.40).all()                       # the limb from it on
+    d = densify(sparse, mask, method=method, rgb=rgb, focal_px=FX_SYN, **FIXED_JUMP_ONLY)
+    assert np.abs(d - true)[mask].max() >= 0.04
+
+
+def test_steep_rim_of_a_continuous_surface_is_not_split():
+    """A 60-cm cylinder (a sphere's rim in cross-section) at 2.4 m with lines every 8 px from
+    its outline pixel on: the two outermost samples differ by 11 cm (above the plain bound
+    of 0.06 m + 0.003 m/px) but the next pair inwards recedes the same way and explains the
+    change — one surface, interpolated without a step (largest step 14 mm, the true outermost
+    step is 34 mm; rim error ≤ 25 mm). Judged by the plain bound alone it is split, and the
+    outermost sample alone holds its depth: a 63-mm step, 66 mm off."""
+    sparse, mask, true = _cylinder_scene(0.3, list(range(24, 176, 8)), w=200, cx=99.5,
+                                         z_axis_m=2.4)
+    assert np.flatnonzero(mask[10])[0] == 24
+    assert true[10, 24] - true[10, 32] == pytest.approx(0.111, abs=0.002)
+    rim = (slice(3, 27), slice(24, 33))
+    step, err = {}, {}
+    for name, kw in (("now", {}), ("plain", PLAIN_ONLY)):
+        d = densify(sparse, mask, method="rowwise", focal_px=FX_SYN, **kw)
+        step[name] = np.abs(np.diff(d[rim], axis=1)).max()
+        err[name] = np.abs(d - true)[rim].max()
+    assert step["now"] <= 0.02 and err["now"] <= 0.03
+    assert step["plain"] >= 0.05 and err["plain"] >= 0.05
+
+
 def _step_scene(h=40, w=64, edge_col=33):
     """A rectangle mask; surface at 2.0 m left of edge_col, 2.5 m from it on; lines every 8
     columns (not at the edge); a colour edge at edge_col."""
