@@ -196,12 +196,13 @@ def _joined(c, z, k, left_joined, jt):
     """Samples k and k + 1 of a row (columns c, depths z) lie on one surface.
 
     ``jt`` = (max_jump_m, max_slope, explained_m, explained_ratio, max_explained_m,
-    max_explained_slope, explained_reach, lone_jump_m, lone_slope). A change |Δz| ≤ jt[0] + jt[1]·gap is one surface,
-    one above jt[4] + jt[5]·gap a depth edge. In between, the sides judge: the pair (k − 1, k)
-    if it was joined (``left_joined``) and the pair (k + 1, k + 2) if it passes the plain
-    test; each continues its own slope across the gap (over at most jt[6] times its own
-    width) and must explain the change (:func:`_explains`). One surface if every side that
-    judges explains it; if none judges, |Δz| ≤ jt[7] + jt[8]·gap decides. A steep but continuous surface — a sphere's or a
+    max_explained_slope, explained_reach, lone_jump_m, lone_slope). A change
+    |Δz| ≤ jt[0] + jt[1]·gap is one surface, one above jt[4] + jt[5]·gap a depth edge. In
+    between, the sides judge: the pair (k − 1, k) if it was joined (``left_joined``) and the
+    pair (k + 1, k + 2) if it passes the plain test; each continues its own slope across the
+    gap (over at most jt[6] times its own width) and must explain the change
+    (:func:`_explains`). One surface if every side that judges explains it; if none judges,
+    |Δz| ≤ jt[7] + jt[8]·gap decides. A steep but continuous surface — a sphere's or a
     limb's rim, whose samples recede ever faster towards the contour — continues both
     neighbours' trends; a jump between two surfaces (an arm in front of the torso) is what
     the far surface's own trend does not predict.
@@ -232,14 +233,14 @@ def _fill_run(out, edges, i, lo, hi, z, c, rgb, edge_rows, jt, extrap, max_px, m
     """Fill out[i, lo:hi+1], one run of silhouette pixels, from its samples (columns c, sorted).
 
     The samples fall into surface pieces where neighbours fail the jump test (:func:`_joined`,
-    thresholds ``jt``) or are more than ``max_gap`` > 0 apart; inside a piece the depth is linear between
-    samples; each piece is extrapolated (mode ``extrap``, at most ``max_px`` > 0 pixels) to its
-    bounds: the run's ends, or the split between two pieces (if ``rgb`` is not empty, the
-    column of the largest colour step ‖I(u) − I(u − 1)‖² summed over ``edge_rows`` rows above
-    and below, else the midpoint; two pieces too far apart are not extended towards each
-    other). Run ends away from the image border, and the nearer side of a
-    split, are occluding contours (mode _CONTOUR if ``extrap`` is _CONTOUR). ``edges[i, u]``
-    is set to 1 where a depth edge splits the row between u − 1 and u.
+    thresholds ``jt``) or are more than ``max_gap`` > 0 apart; inside a piece the depth is
+    linear between samples; each piece is extrapolated (mode ``extrap``, at most ``max_px``
+    > 0 pixels) to its bounds: the run's ends, or the split between two pieces (if ``rgb``
+    is not empty, the column of the largest colour step ‖I(u) − I(u − 1)‖² summed over
+    ``edge_rows`` rows above and below, else the midpoint; two pieces too far apart are not
+    extended towards each other). Run ends away from the image border, and the nearer side
+    of a split, are occluding contours (mode _CONTOUR if ``extrap`` is _CONTOUR).
+    ``edges[i, u]`` is set to 1 where a depth edge splits the row between u − 1 and u.
     """
     n = len(c)
     w = out.shape[1]
@@ -721,10 +722,11 @@ def densify_rowwise(sparse_depth_m: np.ndarray, mask: np.ndarray, *, rgb: np.nda
         (1 + ``explained_ratio``)·|q| + ``explained_m``; where it approaches (away from a
         contour, where the slope flattens) up to |q| + ``explained_m``. The gap is one
         surface if every side that judges explains it; where neither side can judge (a face
-        or a limb with two samples in the row), the lone-pair bound below decides. A steep but continuous surface — a sphere's or a limb's
-        rim, whose samples recede ever faster towards the contour — continues its
-        neighbours' trend; a jump between two surfaces (an arm in front of the torso) is
-        what the far surface's own trend does not predict.
+        or a limb with two samples in the row), the lone-pair bound below decides. A steep
+        but continuous surface — a sphere's or a limb's rim, whose samples recede ever
+        faster towards the contour — continues its neighbours' trend; a jump between two
+        surfaces (an arm in front of the torso) is what the far surface's own trend does
+        not predict.
     max_explained_m, max_explained_slope : float, default 0.15, 0.01
         A change above ``max_explained_m + max_explained_slope · gap_px`` is a depth edge
         whatever the sides predict, metres and metres per pixel.
