@@ -24,6 +24,20 @@ import numpy as np
 # ----------------------------------------------------------------------------------------------
 
 
+def _laser_plane_crossings(depth_m, rays, my_m: float, beta: float):
+    """Where the laser plane y − My = β·z passes between two vertically neighbouring pixels of
+    one continuous surface (depth within 5 %): the mask (H − 1, W) and the plane's signed
+    residual above (a) and below (b) each pair."""
+    z = np.asarray(depth_m, dtype=np.float64)
+    ok = z > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(ok, rays[..., 1] - my_m / np.where(ok, z, 1.0) - beta, np.nan)
+    a, b = f[:-1], f[1:]
+    cont = ok[:-1] & ok[1:] & (np.abs(z[:-1] - z[1:]) < 0.05 * z[:-1])
+    cross = cont & (np.sign(a) != np.sign(b)) & np.isfinite(a) & np.isfinite(b)
+    return cross, a, b
+
+
 def true_hline_rows(depth_m: np.ndarray, rays: np.ndarray, my_m: float, beta: float,
                     laser_lit: np.ndarray | None = None) -> np.ndarray:
     """Sub-pixel row per column where the laser plane y − My = β·z meets the visible surface.
@@ -44,18 +58,11 @@ def true_hline_rows(depth_m: np.ndarray, rays: np.ndarray, my_m: float, beta: fl
     ndarray (W,) float64
         Row of the crossing (linear interpolation between pixel centres), NaN where none.
     """
-    z = np.asarray(depth_m, dtype=np.float64)
-    ok = z > 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        f = np.where(ok, rays[..., 1] - my_m / np.where(ok, z, 1.0) - beta, np.nan)
-    a, b = f[:-1], f[1:]
-    cont = ok[:-1] & ok[1:] & (np.abs(z[:-1] - z[1:]) < 0.05 * z[:-1])
-    cross = cont & (np.sign(a) != np.sign(b)) & np.isfinite(a) & np.isfinite(b)
+    cross, a, b = _laser_plane_crossings(depth_m, rays, my_m, beta)
     if laser_lit is not None:
         lit = np.asarray(laser_lit, bool)
         cross &= lit[:-1] | lit[1:]
-    H, W = z.shape
-    out = np.full(W, np.nan)
+    out = np.full(cross.shape[1], np.nan)
     rows, cols = np.nonzero(cross)
     if len(rows):
         first = np.unique(cols, return_index=True)
@@ -755,13 +762,7 @@ def true_hline_crossings(depth_m: np.ndarray, rays: np.ndarray, my_m: float,
     cols : ndarray (N,) int64
         Its column.
     """
-    z = np.asarray(depth_m, dtype=np.float64)
-    ok = z > 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        f = np.where(ok, rays[..., 1] - my_m / np.where(ok, z, 1.0) - beta, np.nan)
-    a, b = f[:-1], f[1:]
-    cont = ok[:-1] & ok[1:] & (np.abs(z[:-1] - z[1:]) < 0.05 * z[:-1])
-    cross = cont & (np.sign(a) != np.sign(b)) & np.isfinite(a) & np.isfinite(b)
+    cross, a, b = _laser_plane_crossings(depth_m, rays, my_m, beta)
     r, c = np.nonzero(cross)
     fa, fb = a[r, c], b[r, c]
     return r + fa / (fa - fb), c.astype(np.int64)

@@ -216,26 +216,30 @@ def hline_response(frame, *, height_px: float = HEIGHT_PX, side_px: float | None
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)
-def _band_kernel(img, h, s, g, k, k2):
-    """``centre − (above + below)/2 − k·|above − below|/2`` of fractional box means per column,
-    for two weights ``k`` and ``k2`` at once (two (H, W) float32 arrays).
-
-    Row q covers [q − ½, q + ½]; a box over the continuous interval [lo, hi] (rows, relative to
-    the output row) weighs each row by its overlap, so that a band 7.5 rows tall is matched
-    exactly. Box sums come from prefix sums along the columns of the frame extended by
-    reflection at the top and bottom (OpenCV's BORDER_REFLECT, ``fedcba|abcdef|fedcba``);
-    where one side box reaches past the frame, the other side box stands for both.
-    """
+def _reflected_prefix(img, p):
+    """Prefix sums down the columns of ``img`` extended by ``p`` reflected rows at the top and
+    the bottom (BORDER_REFLECT): row t + 1 holds the sum of the extended rows 0..t."""
     H, W = img.shape
-    p = int(math.ceil(0.5 * h + g + s)) + 2
-    P = np.zeros((H + 2 * p + 1, W), np.float32)
+    P = np.empty((H + 2 * p + 1, W), np.float32)
+    P[0, :] = 0.0
     for t in range(H + 2 * p):
         q = (t - p) % (2 * H)
         if q >= H:
             q = 2 * H - 1 - q
+        p0 = P[t]
+        p1 = P[t + 1]
+        src = img[q]
         for j in range(W):
-            P[t + 1, j] = P[t, j] + img[q, j]
-    # F(x), the sum of the rows up to x, is P[u] + f·(P[u + 1] − P[u]) with u = ⌊x + ½⌋ (+ p).
+            p1[j] = p0[j] + src[j]
+    return P
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _box_geometry(h, s, g):
+    """The three boxes of the band filter (centre [−h/2, h/2], sides of ``s`` rows a gap ``g``
+    beyond): for each, the prefix-sum rows u, v and fractions f, e of its ends
+    (F(x) = P[u] + f·(P[u + 1] − P[u]), u = ⌊x + ½⌋) and its weight 1/length; also the upper
+    box's top and the lower box's bottom."""
     lo0, hi0 = -0.5 * h, 0.5 * h
     lo1, hi1 = -0.5 * h - g - s, -0.5 * h - g
     lo2, hi2 = 0.5 * h + g, 0.5 * h + g + s
@@ -254,6 +258,26 @@ def _band_kernel(img, h, s, g, k, k2):
     w0 = 1.0 / (hi0 - lo0)
     w1 = 1.0 / (hi1 - lo1) if hi1 > lo1 else 0.0
     w2 = 1.0 / (hi2 - lo2) if hi2 > lo2 else 0.0
+    return lo1, hi2, u0, f0, v0, e0, u1, f1, v1, e1, u2, f2, v2, e2, w0, w1, w2
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _band_kernel(img, h, s, g, k, k2):
+    """``centre − (above + below)/2 − k·|above − below|/2`` of fractional box means per column,
+    for two weights ``k`` and ``k2`` at once (two (H, W) float32 arrays).
+
+    Row q covers [q − ½, q + ½]; a box over the continuous interval [lo, hi] (rows, relative to
+    the output row) weighs each row by its overlap, so that a band 7.5 rows tall is matched
+    exactly. Box sums come from prefix sums along the columns of the frame extended by
+    reflection at the top and bottom (OpenCV's BORDER_REFLECT, ``fedcba|abcdef|fedcba``);
+    where one side box reaches past the frame, the other side box stands for both.
+    """
+    H, W = img.shape
+    p = int(math.ceil(0.5 * h + g + s)) + 2
+    P = _reflected_prefix(img, p)
+    # F(x), the sum of the rows up to x, is P[u] + f·(P[u + 1] − P[u]) with u = ⌊x + ½⌋ (+ p).
+    (lo1, hi2, u0, f0, v0, e0, u1, f1, v1, e1, u2, f2, v2, e2, w0, w1,
+     w2) = _box_geometry(h, s, g)
     hk = 0.5 * k
     hk2 = 0.5 * k2
     out = np.empty((H, W), np.float32)
@@ -307,35 +331,9 @@ def _band_kernel1(img, o0, o1, n_other, h, s, g, k):
                 for j in range(W):
                     d[j] = a[j] - min(b[j], c[j])
     p = int(math.ceil(0.5 * h + g + s)) + 2
-    P = np.empty((H + 2 * p + 1, W), np.float32)
-    P[0, :] = 0.0
-    for t in range(H + 2 * p):
-        q = (t - p) % (2 * H)
-        if q >= H:
-            q = 2 * H - 1 - q
-        p0 = P[t]
-        p1 = P[t + 1]
-        src = res[q]
-        for j in range(W):
-            p1[j] = p0[j] + src[j]
-    lo0, hi0 = -0.5 * h, 0.5 * h
-    lo1, hi1 = -0.5 * h - g - s, -0.5 * h - g
-    lo2, hi2 = 0.5 * h + g, 0.5 * h + g + s
-    u0 = int(math.floor(lo0 + 0.5))
-    f0 = lo0 + 0.5 - u0
-    v0 = int(math.floor(hi0 + 0.5))
-    e0 = hi0 + 0.5 - v0
-    u1 = int(math.floor(lo1 + 0.5))
-    f1 = lo1 + 0.5 - u1
-    v1 = int(math.floor(hi1 + 0.5))
-    e1 = hi1 + 0.5 - v1
-    u2 = int(math.floor(lo2 + 0.5))
-    f2 = lo2 + 0.5 - u2
-    v2 = int(math.floor(hi2 + 0.5))
-    e2 = hi2 + 0.5 - v2
-    w0 = 1.0 / (hi0 - lo0)
-    w1 = 1.0 / (hi1 - lo1) if hi1 > lo1 else 0.0
-    w2 = 1.0 / (hi2 - lo2) if hi2 > lo2 else 0.0
+    P = _reflected_prefix(res, p)
+    (lo1, hi2, u0, f0, v0, e0, u1, f1, v1, e1, u2, f2, v2, e2, w0, w1,
+     w2) = _box_geometry(h, s, g)
     hk = 0.5 * k
     out = np.empty((H, W), np.float32)
     for r in range(H):

@@ -269,6 +269,18 @@ class SweepModel:
 
 
 @numba.njit(cache=True, nogil=True)
+def _cycle_g(c, rise):
+    """:func:`_cycle_shape` of one phase ``c`` (the compiled fits' scalar form)."""
+    if rise >= 1.0 - 1e-9:
+        return c
+    if rise <= 1e-9:
+        return 1.0 - c
+    if c < rise:
+        return c / rise
+    return (1.0 - c) / (1.0 - rise)
+
+
+@numba.njit(cache=True, nogil=True)
 def _fold_fit(t, y, freq, phase, rise):
     """Least-squares lo, hi for every (phase, rise) pair at a frequency.
 
@@ -298,15 +310,7 @@ def _fold_fit(t, y, freq, phase, rise):
             r = rise[q]
             sg = sgg = sgy = 0.0
             for i in range(n):
-                ci = c[i]
-                if r >= 1.0 - 1e-9:
-                    g = ci
-                elif r <= 1e-9:
-                    g = 1.0 - ci
-                elif ci < r:
-                    g = ci / r
-                else:
-                    g = (1.0 - ci) / (1.0 - r)
+                g = _cycle_g(c[i], r)
                 sg += g
                 sgg += g * g
                 sgy += g * (y[i] - ym)
@@ -328,14 +332,7 @@ def _sweep_cost(t, y, scale, x, f_scale):
     for i in range(len(t)):
         c = t[i] * f + ph
         c -= math.floor(c)
-        if rise >= 1.0 - 1e-9:
-            g = c
-        elif rise <= 1e-9:
-            g = 1.0 - c
-        elif c < rise:
-            g = c / rise
-        else:
-            g = (1.0 - c) / (1.0 - rise)
+        g = _cycle_g(c, rise)
         z = ((y[i] - lo - amp * g) * scale[i] / f_scale) ** 2
         cost += math.sqrt(1.0 + z) - 1.0
     return cost * f_scale * f_scale

@@ -584,6 +584,14 @@ def test_weak_crossings_identify_lines_that_end_near_the_band_and_teach_nothing(
     assert m_weak["identified_fraction"] >= m_none["identified_fraction"]
 
 
+def _assert_gains_more_correct_than_gross(on, off):
+    """``on`` (line metrics) has at least the correct (identified, not gross) pixels of ``off``,
+    and adds no more gross pixels than correct ones."""
+    correct = lambda m: m["n_identified"] * (1.0 - m["gross_fraction"])
+    gross = lambda m: m["n_identified"] * m["gross_fraction"]
+    assert correct(on) >= correct(off)
+    assert gross(on) - gross(off) <= max(correct(on) - correct(off), 0.0)
+
 def test_a_grown_line_keeps_its_parent_when_covered():
     """Link scores (``_link``): a 15-row parent lying along a 45-row child in the next frame
     (same columns) scores 1/3 (the child's shared fraction) without ``link_cover`` and 1.0 with
@@ -619,10 +627,7 @@ def test_covered_links_gain_correct_pixels_on_real_features(objects, objects_rea
     on = _line_metrics(objects, identify_sequence(objects.rig, objects_real, IdentifyConfig()))
     off = _line_metrics(objects, identify_sequence(objects.rig, objects_real,
                                                    IdentifyConfig(link_cover=None)))
-    correct = lambda m: m["n_identified"] * (1.0 - m["gross_fraction"])
-    gross = lambda m: m["n_identified"] * m["gross_fraction"]
-    assert correct(on) >= correct(off)
-    assert gross(on) - gross(off) <= max(correct(on) - correct(off), 0.0)
+    _assert_gains_more_correct_than_gross(on, off)
 
 
 def test_weak_and_cover_options_are_checked():
@@ -669,7 +674,4 @@ def test_rejoined_pieces_gain_correct_pixels_on_real_features(objects, objects_r
     on = _line_metrics(objects, identify_sequence(objects.rig, objects_real, IdentifyConfig()))
     off = _line_metrics(objects, identify_sequence(objects.rig, objects_real,
                                                    IdentifyConfig(rejoin_col_px=None)))
-    correct = lambda m: m["n_identified"] * (1.0 - m["gross_fraction"])
-    gross = lambda m: m["n_identified"] * m["gross_fraction"]
-    assert correct(on) >= correct(off)
-    assert gross(on) - gross(off) <= max(correct(on) - correct(off), 0.0)
+    _assert_gains_more_correct_than_gross(on, off)
