@@ -1036,8 +1036,8 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
             focal_px: float | None = None, min_confidence: float = 0.0,
             outlier_m: float | None = 0.05, smooth_m: float | None = None,
             candidates: LineCandidates | None = None, candidate_rounds: int = 6,
-            candidate_tol_m: float = 0.03, candidate_margin_m: float = 0.05,
-            candidate_min_pixels: int = 5, candidate_min_fraction: float = 0.5,
+            candidate_tol_m: float = 0.04, candidate_margin_m: float = 0.05,
+            candidate_min_pixels: int = 5, candidate_min_fraction: float = 0.2,
             candidate_confidence: float = 0.5, candidate_reach_lines: float | None = 1.5,
             orphan_reach_lines: float | None = 6.0,
             return_details: bool = False, **kw):
@@ -1075,12 +1075,18 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
         Unidentified segments under every candidate plane
         (:func:`irdepth.project.project_candidates_to_vis`). After a first interpolation, up to
         ``candidate_rounds`` (default 6) times: :func:`resolve_candidates` accepts hypotheses
-        (``candidate_tol_m`` 0.03 m, ``candidate_margin_m`` 0.05 m, ``candidate_min_pixels``
-        5, ``candidate_min_fraction`` 0.5), scoring only entries within
+        (``candidate_tol_m`` 0.04 m, ``candidate_margin_m`` 0.05 m, ``candidate_min_pixels``
+        5, ``candidate_min_fraction`` 0.2), scoring only entries within
         ``candidate_reach_lines`` (default 1.5; None: everywhere) line spacings of a sample —
         the interpolation is trusted near samples only —; the accepted entries join the
         samples (an existing sample keeps its pixel) with confidence ``candidate_confidence``
-        (default 0.5), and the interpolation is repeated.
+        (default 0.5), and the interpolation is repeated. A segment is judged by the part of
+        it near samples (``candidate_min_fraction`` 0.2): a line that runs from a surface the
+        identified lines give into one they do not is resolved by the first part. Measured
+        (p90 on the true foreground; tol 0.03 / fraction 0.5 → 0.04 / 0.2): walk demo 3 s
+        33.5 → 30.9 mm, walk 2 s 29.8 → 25.4 mm, walk with the light on the left 57.8 →
+        51.6 mm, objects 14.2 → 14.2 mm (tol 0.045: 31.1 / 25.4 / 50.4; tol 0.05: 31.3 on
+        the demo; tol 0.02: 38.1).
     orphan_reach_lines : float or None, default 6.0
         Silhouette regions without any depth take the depth of the nearest filled pixel if it
         is at most this many line spacings away (:func:`fill_orphans`); None: they stay empty.

@@ -451,7 +451,7 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
                    shadow_max_brightness: float = 0.95,
                    chroma_sigmas: float = 2.0,
                    chroma_tol: float = 0.06,
-                   support_gap_lines: float = 2.5,
+                   support_gap_lines: float = 2.0,
                    support_margin_lines: float = 1.0,
                    support_vmargin_lines: float = 0.1,
                    grow_colour: bool = True,
@@ -506,10 +506,13 @@ def vis_silhouette(rgb: np.ndarray, model: VisBackground, *,
         the IR confirmation keeps the subject's pixels that a looser test lets through. On the
         simulated walk, chroma_sigmas 4 instead of 2 makes 38 % instead of 8 % of the subject
         shadow candidates.
-    support_gap_lines : float, default 2.5
+    support_gap_lines : float, default 2.0
         IR support: gaps between projected lines up to this many typical line spacings
         (:func:`irdepth.project.line_spacing_px`) are bridged, along rows and along columns
-        (drop-outs of a line).
+        (drop-outs of a line). A wider bridge spans the narrow gap between two legs and keeps
+        the cast shadow seen through it. Measured (walk; spill / IoU with the true VIS mask,
+        2.5 → 2.0): demo 3 s 0.0200 / 0.975 → 0.0155 / 0.978, 2 s 0.0176 → 0.0168, light on the
+        left 0.0182 → 0.0170, objects 0.0024 → 0.0024; coverage within 0.1 point.
     support_margin_lines : float, default 1.0
         The support reaches up to this many line spacings beyond the outermost lines of a row
         (the silhouette extends past its last line by up to one spacing) …
