@@ -1774,6 +1774,11 @@ class Identifier:
         o = getattr(g, "rc_order", None)
         if o is None:
             o = g.rc_order = np.lexsort((g.p_col, g.p_row))
+        if _FAST:  # the same, compiled (_depth_rows_kernel)
+            out = _depth_rows_kernel(o, g.p_line, g.alpha, g.p_vx, g.p_row, g.p_col, g.hops,
+                                     float(self.rig.sx_m))
+            g.depth_rows_cache = (state, out)
+            return out
         a = g.alpha[g.p_line[o]] if g.n_lines else np.zeros(0)
         ok = np.isfinite(a)
         o = o[ok]
@@ -1851,14 +1856,17 @@ class Identifier:
             return
         if not hasattr(f, "motion_shift"):
             f.motion_shift = {}
-        pix = np.flatnonzero(cand[f.p_line])
-        line = f.p_line[pix]
-        rows, cols, vx = f.p_row[pix], f.p_col[pix], f.p_vx[pix]
-        pos = f.l_pol[line] > 0
         sx = self.rig.sx_m
-        step = np.where(pos, st[1], st[-1])
-        n = f.l_n.astype(np.float64)
         L = f.n_lines
+        if not _FAST:
+            pix = np.flatnonzero(cand[f.p_line])
+            line = f.p_line[pix]
+            rows, cols, vx = f.p_row[pix], f.p_col[pix], f.p_vx[pix]
+            pos = f.l_pol[line] > 0
+            step = np.where(pos, st[1], st[-1])
+            n = f.l_n.astype(np.float64)
+        else:
+            cand_lines = np.flatnonzero(cand)
         verdict = np.full(L, -1, np.int64)      # -1: no evidence, -2: neighbours disagree
         hop = np.zeros(L, np.int64)
         # Planes of both polarities in one index: positive ones first.
@@ -1875,6 +1883,18 @@ class Identifier:
                 have_sh = np.zeros(L, bool)
                 f.motion_shift[g.index] = sh = (sh, have_sh)
             sh, have_sh = sh
+            if _FAST:  # the same, compiled (_shift_kernel, _motion_vote_kernel)
+                need = np.flatnonzero(cand & ~have_sh)
+                if len(need):
+                    sh[need] = _shift_kernel(f.sil, g.sil, need, f.l_start, f.p_row, f.p_col,
+                                             int(cfg.motion_margin_px), int(cfg.motion_max_shift_px))
+                    have_sh[need] = True
+                _motion_vote_kernel(cand_lines, f.l_start, f.p_row, f.p_col, f.p_vx, f.l_pol, f.l_n,
+                                    sh, *ref, float(cfg.motion_max_gap * sp), pa_pos, pa_neg,
+                                    float(sx), float(st[1]), float(st[-1]), float(cfg.motion_tol),
+                                    float(cfg.motion_min_fit), float(cfg.motion_min_cover), verdict,
+                                    hop)
+                continue
             for l in np.flatnonzero(cand & ~have_sh):
                 i0, i1 = f.l_start[l], f.l_start[l + 1]
                 c = f.p_col[i0:i1]
@@ -2814,3 +2834,185 @@ def _bridge_kernel(order, err):
             a = parent[a]
         parent[k] = a
     return parent
+
+
+@numba.njit(cache=True, nogil=True)
+def _shift_kernel(f_sil, g_sil, lines, l_start, p_row, p_col, margin, smax):
+    """:meth:`Identifier._silhouette_shift` of each line in ``lines`` of frame f since frame g
+    (f_sil, g_sil: the (H, W) 0/1 silhouettes). The squared difference of two 0/1 masks is
+    counted exactly, row by row, from the prefix sums of g's row: Σt + Σi − 2·Σt·i, the template
+    taken as its runs of ones; the smallest count wins, ties to the smallest shift (then the
+    positive one), as the reference's."""
+    Wd = f_sil.shape[1]
+    ns = 2 * smax + 1
+    out = np.zeros(len(lines), np.int64)
+    cost = np.zeros(ns, np.int64)
+    for q in range(len(lines)):
+        l = lines[q]
+        i0, i1 = l_start[l], l_start[l + 1]
+        cmin, cmax = p_col[i0], p_col[i0]
+        for i in range(i0 + 1, i1):
+            if p_col[i] < cmin:
+                cmin = p_col[i]
+            if p_col[i] > cmax:
+                cmax = p_col[i]
+        c0, c1 = int(np.floor(cmin)), int(np.ceil(cmax))
+        r0, r1 = p_row[i0], p_row[i1 - 1]
+        a0, a1 = max(c0 - margin, 0), min(c1 + margin, Wd - 1)
+        wt = a1 - a0 + 1
+        x0 = a0 - smax
+        wi = wt + 2 * smax
+        pre = np.zeros(wi + 1, np.int64)
+        starts = np.empty(wt, np.int64)
+        ends = np.empty(wt, np.int64)
+        cost[:] = 0
+        for r in range(r0, r1 + 1):
+            for x in range(wi):
+                xc = x0 + x
+                v = 1 if (xc >= 0 and xc < Wd and g_sil[r, xc] != 0) else 0
+                pre[x + 1] = pre[x] + v
+            nr = 0
+            nt = 0
+            inside = False
+            for x in range(wt):
+                if f_sil[r, a0 + x] != 0:
+                    nt += 1
+                    if not inside:
+                        starts[nr] = x
+                        inside = True
+                else:
+                    if inside:
+                        ends[nr] = x
+                        nr += 1
+                        inside = False
+            if inside:
+                ends[nr] = wt
+                nr += 1
+            for k in range(ns):
+                corr = 0
+                for u in range(nr):
+                    corr += pre[k + ends[u]] - pre[k + starts[u]]
+                cost[k] += nt + (pre[k + wt] - pre[k]) - 2 * corr
+        best = cost[0]
+        for k in range(1, ns):
+            if cost[k] < best:
+                best = cost[k]
+        kb = -1
+        for k in range(ns):
+            if cost[k] == best and (kb < 0 or abs(k - smax) < abs(kb - smax)):
+                kb = k
+        out[q] = smax - kb
+    return out
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _depth_rows_kernel(o, p_line, alpha, p_vx, p_row, p_col, hops, sx):
+    """:meth:`Identifier._depth_rows` from the frame's (row, column) order ``o``."""
+    n = 0
+    keep = np.empty(len(o), np.int64)
+    zs = np.empty(len(o))
+    for q in range(len(o)):
+        i = o[q]
+        a = alpha[p_line[i]]
+        if not np.isfinite(a):
+            continue
+        z = sx / (p_vx[i] + a)
+        if np.isfinite(z) and z > 0:
+            keep[n] = i
+            zs[n] = z
+            n += 1
+    rr = np.empty(n, p_row.dtype)
+    cc = np.empty(n, p_col.dtype)
+    hh = np.empty(n, hops.dtype)
+    for q in range(n):
+        i = keep[q]
+        rr[q] = p_row[i]
+        cc[q] = p_col[i]
+        hh[q] = hops[p_line[i]]
+    return rr, cc, zs[:n].copy(), hh
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c, z, h, max_gap,
+                        pa_pos, pa_neg, sx, step_pos, step_neg, tol_k, min_fit, min_cover,
+                        verdict, hop):
+    """One neighbour's vote of :meth:`Identifier._motion` for the candidate ``lines``: each
+    pixel's depth interpolated in the neighbour's rows (r, c, z, h: :meth:`_depth_rows`) after
+    the line's shift ``sh``, the nearest trusted plane of the line's polarity, the hits within
+    the tolerance; the plane with most hits (ties: the lower index, positive planes first) if
+    it passes the fit and cover tests updates ``verdict`` and ``hop`` in place. The same
+    operations as the NumPy code, pixel by pixel."""
+    n_ref = len(r)
+    cmax = 0.0                                   # c.max(initial=0.0)
+    for i in range(n_ref):
+        if c[i] > cmax:
+            cmax = c[i]
+    qmax = 0.0                                   # the shifted columns' max(initial=0.0)
+    for l in lines:
+        for i in range(l_start[l], l_start[l + 1]):
+            x = p_col[i] - sh[l]
+            if x > qmax:
+                qmax = x
+    top = qmax if qmax > cmax else cmax          # Python's max(c_max, cols_max)
+    span = top + 2.0 * max_gap + 10.0
+    key = np.empty(n_ref)
+    for i in range(n_ref):
+        key[i] = r[i] * span + c[i]
+    n_pos = len(pa_pos)
+    cnt = np.zeros(n_pos + len(pa_neg), np.int64)
+    abs_sx = np.abs(sx)
+    for l in lines:
+        pos = l_pol[l] > 0
+        pa = pa_pos if pos else pa_neg
+        off = 0 if pos else n_pos
+        step = step_pos if pos else step_neg
+        npa = len(pa)
+        cover = 0
+        nhit = 0
+        hmax = 0
+        for i in range(l_start[l], l_start[l + 1]):
+            row = p_row[i]
+            col = p_col[i] - sh[l]
+            j = _search_left(key, row * span + col)
+            if j <= 0 or j >= n_ref:
+                continue
+            j0, j1 = j - 1, j
+            if r[j0] != row or r[j1] != row:
+                continue
+            dc = c[j1] - c[j0]
+            if not dc <= max_gap:
+                continue
+            t = (col - c[j0]) / max(dc, 1e-9)
+            zr = z[j0] + t * (z[j1] - z[j0])
+            if not np.isfinite(zr):
+                continue
+            cover += 1
+            if npa == 0:
+                continue
+            a_ref = sx / zr - p_vx[i]
+            jj = min(max(_search_left(pa, a_ref), 1), max(npa - 1, 1))
+            jj0 = min(max(jj - 1, 0), npa - 1)
+            pick = jj0
+            if npa > 1 and not np.abs(pa[jj0] - a_ref) <= np.abs(pa[jj] - a_ref):
+                pick = min(jj, npa - 1)
+            zk = sx / (p_vx[i] + pa[pick])
+            tol = tol_k * zr * zr * step / abs_sx
+            if np.abs(zk - zr) < tol:
+                cnt[pick + off] += 1
+                nhit += 1
+                hr = max(h[j0], h[j1])
+                if hr > hmax:
+                    hmax = hr
+        if nhit == 0:
+            continue
+        best, bc = -1, 0
+        for k in range(off, off + npa):          # the most hits, ties to the lower index
+            if cnt[k] > bc:
+                best, bc = k, cnt[k]
+            cnt[k] = 0
+        nl = float(l_n[l])
+        if bc > min_fit * nl and cover >= max(3.0, min_cover * nl):
+            prev = verdict[l]
+            verdict[l] = best if (prev == -1 or prev == best) else -2
+            if hmax + 1 > hop[l]:
+                hop[l] = hmax + 1
