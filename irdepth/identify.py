@@ -1766,17 +1766,20 @@ class Identifier:
 
     def _depth_rows(self, g: _Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The identified pixels of frame ``g``, sorted by (row, column): row, column, depth,
-        hops."""
+        hops (compiled, ``_FAST``: also each row's first pixel and the largest column, for
+        ``_motion_vote_kernel``)."""
         state = (g.alpha.tobytes(), g.hops.tobytes())
         cached = getattr(g, "depth_rows_cache", None)
-        if cached is not None and cached[0] == state:
+        if cached is not None and cached[0] == state and len(cached[1]) == (6 if _FAST else 4):
             return cached[1]
         o = getattr(g, "rc_order", None)
         if o is None:
             o = g.rc_order = np.lexsort((g.p_col, g.p_row))
-        if _FAST:  # the same, compiled (_depth_rows_kernel)
-            out = _depth_rows_kernel(o, g.p_line, g.alpha, g.p_vx, g.p_row, g.p_col, g.hops,
-                                     float(self.rig.sx_m))
+        if _FAST:  # the same, compiled (_depth_rows_kernel), on the pixels in (row, column) order
+            rc = getattr(g, "rc_pixels", None)
+            if rc is None:
+                rc = g.rc_pixels = (g.p_line[o], g.p_vx[o], g.p_row[o], g.p_col[o])
+            out = _depth_rows_kernel(*rc, g.alpha, g.hops, float(self.rig.sx_m))
             g.depth_rows_cache = (state, out)
             return out
         a = g.alpha[g.p_line[o]] if g.n_lines else np.zeros(0)
@@ -2836,17 +2839,20 @@ def _bridge_kernel(order, err):
     return parent
 
 
+
 @numba.njit(cache=True, nogil=True)
 def _shift_kernel(f_sil, g_sil, lines, l_start, p_row, p_col, margin, smax):
     """:meth:`Identifier._silhouette_shift` of each line in ``lines`` of frame f since frame g
     (f_sil, g_sil: the (H, W) 0/1 silhouettes). The squared difference of two 0/1 masks is
     counted exactly, row by row, from the prefix sums of g's row: Σt + Σi − 2·Σt·i, the template
-    taken as its runs of ones; the smallest count wins, ties to the smallest shift (then the
-    positive one), as the reference's."""
+    taken as its runs of ones (a row equal to the one above adds what that one added); the
+    smallest count wins, ties to the smallest shift (then the positive one), as the
+    reference's."""
     Wd = f_sil.shape[1]
     ns = 2 * smax + 1
     out = np.zeros(len(lines), np.int64)
     cost = np.zeros(ns, np.int64)
+    row_cost = np.zeros(ns, np.int64)
     for q in range(len(lines)):
         l = lines[q]
         i0, i1 = l_start[l], l_start[l + 1]
@@ -2862,11 +2868,27 @@ def _shift_kernel(f_sil, g_sil, lines, l_start, p_row, p_col, margin, smax):
         wt = a1 - a0 + 1
         x0 = a0 - smax
         wi = wt + 2 * smax
+        lo, hi = max(x0, 0), min(x0 + wi, Wd)       # g's columns inside the image
         pre = np.zeros(wi + 1, np.int64)
         starts = np.empty(wt, np.int64)
         ends = np.empty(wt, np.int64)
         cost[:] = 0
         for r in range(r0, r1 + 1):
+            if r > r0:
+                same = True
+                for x in range(a0, a1 + 1):
+                    if f_sil[r, x] != f_sil[r - 1, x]:
+                        same = False
+                        break
+                if same:
+                    for x in range(lo, hi):
+                        if g_sil[r, x] != g_sil[r - 1, x]:
+                            same = False
+                            break
+                if same:
+                    for k in range(ns):
+                        cost[k] += row_cost[k]
+                    continue
             for x in range(wi):
                 xc = x0 + x
                 v = 1 if (xc >= 0 and xc < Wd and g_sil[r, xc] != 0) else 0
@@ -2889,10 +2911,13 @@ def _shift_kernel(f_sil, g_sil, lines, l_start, p_row, p_col, margin, smax):
                 ends[nr] = wt
                 nr += 1
             for k in range(ns):
-                corr = 0
-                for u in range(nr):
-                    corr += pre[k + ends[u]] - pre[k + starts[u]]
-                cost[k] += nt + (pre[k + wt] - pre[k]) - 2 * corr
+                row_cost[k] = nt + pre[k + wt] - pre[k]
+            for u in range(nr):
+                e, b = ends[u], starts[u]
+                for k in range(ns):
+                    row_cost[k] -= 2 * (pre[k + e] - pre[k + b])
+            for k in range(ns):
+                cost[k] += row_cost[k]
         best = cost[0]
         for k in range(1, ns):
             if cost[k] < best:
@@ -2906,58 +2931,62 @@ def _shift_kernel(f_sil, g_sil, lines, l_start, p_row, p_col, margin, smax):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _depth_rows_kernel(o, p_line, alpha, p_vx, p_row, p_col, hops, sx):
-    """:meth:`Identifier._depth_rows` from the frame's (row, column) order ``o``."""
+def _depth_rows_kernel(line_o, vx_o, row_o, col_o, alpha, hops, sx):
+    """:meth:`Identifier._depth_rows` from the frame's pixels in (row, column) order (their
+    line, vx, row, column), and for the motion vote: ``row_start`` (the first identified pixel
+    of each row; row y's are row_start[y]:row_start[y + 1]) and the largest column (at least 0)."""
+    m = len(line_o)
     n = 0
-    keep = np.empty(len(o), np.int64)
-    zs = np.empty(len(o))
-    for q in range(len(o)):
-        i = o[q]
-        a = alpha[p_line[i]]
+    rr = np.empty(m, row_o.dtype)
+    cc = np.empty(m, col_o.dtype)
+    zz = np.empty(m)
+    hh = np.empty(m, hops.dtype)
+    c_max = 0.0
+    for q in range(m):
+        a = alpha[line_o[q]]
         if not np.isfinite(a):
             continue
-        z = sx / (p_vx[i] + a)
+        z = sx / (vx_o[q] + a)
         if np.isfinite(z) and z > 0:
-            keep[n] = i
-            zs[n] = z
+            rr[n] = row_o[q]
+            cc[n] = col_o[q]
+            zz[n] = z
+            hh[n] = hops[line_o[q]]
+            if cc[n] > c_max:
+                c_max = cc[n]
             n += 1
-    rr = np.empty(n, p_row.dtype)
-    cc = np.empty(n, p_col.dtype)
-    hh = np.empty(n, hops.dtype)
-    for q in range(n):
-        i = keep[q]
-        rr[q] = p_row[i]
-        cc[q] = p_col[i]
-        hh[q] = hops[p_line[i]]
-    return rr, cc, zs[:n].copy(), hh
+    rr, cc, zz, hh = rr[:n], cc[:n], zz[:n], hh[:n]
+    n_rows = rr[n - 1] + 2 if n else 1
+    row_start = np.empty(n_rows, np.int64)
+    j = 0
+    for y in range(n_rows):
+        while j < n and rr[j] < y:
+            j += 1
+        row_start[y] = j
+    return rr, cc, zz, hh, row_start, c_max
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c, z, h, max_gap,
-                        pa_pos, pa_neg, sx, step_pos, step_neg, tol_k, min_fit, min_cover,
-                        verdict, hop):
+def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c, z, h,
+                        row_start, c_max, max_gap, pa_pos, pa_neg, sx, step_pos, step_neg, tol_k,
+                        min_fit, min_cover, verdict, hop):
     """One neighbour's vote of :meth:`Identifier._motion` for the candidate ``lines``: each
-    pixel's depth interpolated in the neighbour's rows (r, c, z, h: :meth:`_depth_rows`) after
-    the line's shift ``sh``, the nearest trusted plane of the line's polarity, the hits within
-    the tolerance; the plane with most hits (ties: the lower index, positive planes first) if
-    it passes the fit and cover tests updates ``verdict`` and ``hop`` in place. The same
-    operations as the NumPy code, pixel by pixel."""
-    n_ref = len(r)
-    cmax = 0.0                                   # c.max(initial=0.0)
-    for i in range(n_ref):
-        if c[i] > cmax:
-            cmax = c[i]
+    pixel's depth interpolated in the neighbour's rows (r, c, z, h, row_start, c_max:
+    :meth:`_depth_rows`) after the line's shift ``sh``, the nearest trusted plane of the line's
+    polarity, the hits within the tolerance; the plane with most hits (ties: the lower index,
+    positive planes first) if it passes the fit and cover tests updates ``verdict`` and ``hop``
+    in place. The same operations as the NumPy code, pixel by pixel; the search for the pixel's
+    key r·span + c runs in its row only, which finds the same pair of pixels of the row (keys
+    rise with the row, then the column), and none where the NumPy code finds none in the row."""
     qmax = 0.0                                   # the shifted columns' max(initial=0.0)
     for l in lines:
         for i in range(l_start[l], l_start[l + 1]):
             x = p_col[i] - sh[l]
             if x > qmax:
                 qmax = x
-    top = qmax if qmax > cmax else cmax          # Python's max(c_max, cols_max)
+    top = qmax if qmax > c_max else c_max        # Python's max(c_max, cols_max)
     span = top + 2.0 * max_gap + 10.0
-    key = np.empty(n_ref)
-    for i in range(n_ref):
-        key[i] = r[i] * span + c[i]
+    n_rows = len(row_start) - 1
     n_pos = len(pa_pos)
     cnt = np.zeros(n_pos + len(pa_neg), np.int64)
     abs_sx = np.abs(sx)
@@ -2972,13 +3001,21 @@ def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c
         hmax = 0
         for i in range(l_start[l], l_start[l + 1]):
             row = p_row[i]
+            if row < 0 or row >= n_rows:
+                continue
             col = p_col[i] - sh[l]
-            j = _search_left(key, row * span + col)
-            if j <= 0 or j >= n_ref:
+            key = row * span + col
+            lo, hi = row_start[row], row_start[row + 1]
+            e = hi
+            while lo < hi:                       # the first key >= key in the row
+                mid = (lo + hi) >> 1
+                if r[mid] * span + c[mid] < key:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo <= row_start[row] or lo >= e:
                 continue
-            j0, j1 = j - 1, j
-            if r[j0] != row or r[j1] != row:
-                continue
+            j0, j1 = lo - 1, lo
             dc = c[j1] - c[j0]
             if not dc <= max_gap:
                 continue
