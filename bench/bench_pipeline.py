@@ -1,7 +1,7 @@
 """Throughput, I/O floor, latency and memory of `irdepth reconstruct` on a 640×480 sequence.
 
 usage:
-  python bench/bench_pipeline.py [--rec REC] [--frames 300] [--scene walk] [--memory]
+  python bench/bench_pipeline.py [--rec REC] [--frames 300] [--scene walk] [--memory] [--no-motion]
 
 Without --rec it simulates a recording of --frames IR frames (cached under /tmp). It prints:
   * offline and causal throughput in IR frames/s, the process's CPU time, and per-stage
@@ -13,6 +13,8 @@ Without --rec it simulates a recording of --frames IR frames (cached under /tmp)
     consecutive IR frames' outputs being written (the pipeline's `on_frame` calls);
   * with --memory: peak RSS of a reconstruction of 300 and of 3,000 IR frames (the long recording
     is the short one's frames linked over and over), in a fresh process each (goal: within 10%).
+With --no-motion the identification runs without its motion step (IdentifyConfig(motion=False),
+`irdepth reconstruct --no-motion`): the difference of the two runs' identify CPU is the step's cost.
 Last line: one JSON object with every figure.
 """
 from __future__ import annotations
@@ -56,7 +58,8 @@ def decode_floor(rec_path: Path) -> dict:
                 decode_cpu_s=time.process_time() - c0, n_ir=rec.n_ir, n_vis=rec.n_vis)
 
 
-def run_once(rec_path: Path, causal: bool) -> dict:
+def run_once(rec_path: Path, causal: bool, motion: bool = True) -> dict:
+    from irdepth.identify import IdentifyConfig
     from irdepth.output import OutputWriter
     from irdepth.pipeline import ReconstructConfig, reconstruct
     from irdepth.recording import Recording
@@ -75,7 +78,9 @@ def run_once(rec_path: Path, causal: bool) -> dict:
         t0 = time.perf_counter()
         c0 = time.process_time()
         last[0] = t0
-        s = reconstruct(rec, out, config=ReconstructConfig(causal=causal, preview=False), on_frame=tick)
+        cfg = ReconstructConfig(causal=causal, preview=False,
+                                identify=IdentifyConfig(motion=motion))
+        s = reconstruct(rec, out, config=cfg, on_frame=tick)
         dt = time.perf_counter() - t0
         cpu = time.process_time() - c0
     lat_ms = 1e3 * np.asarray(lat[3:] if len(lat) > 5 else lat)
@@ -130,14 +135,15 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--memory", action="store_true", help="also measure peak RSS at 300 and 3,000 frames")
+    ap.add_argument("--no-motion", action="store_true", help="identification without its motion step")
     a = ap.parse_args()
     rec = Path(a.rec) if a.rec else ensure_recording(a.frames, a.scene, a.width, a.height)
-    res: dict = dict(bench="pipeline", recording=str(rec))
+    res: dict = dict(bench="pipeline", recording=str(rec), motion=not a.no_motion)
     run_once(rec, False) if a.frames <= 30 else None  # warm-up of numba caches on tiny runs
     floor = decode_floor(rec)
     res["io_floor"] = floor
     for mode in ("offline", "causal"):
-        r = run_once(rec, mode == "causal")
+        r = run_once(rec, mode == "causal", motion=not a.no_motion)
         r["pipeline_over_decode"] = r["seconds"] / floor["decode_s"]
         res[mode] = r
         cpu = r["stage_cpu_ms_per_ir_frame"]
