@@ -1943,7 +1943,11 @@ class Identifier:
         if len(lines) == 0:
             return
         a = planes[verdict[lines]]
-        agree = self._hline_agrees(f, lines, a)
+        g = self.step_guess() if _FAST and f.alpha_check is not None else float("nan")
+        if np.isfinite(g):  # the same as _hline_agrees, compiled (_agrees_kernel)
+            agree = _agrees_kernel(f.alpha_check, lines, a, self.cfg.hline_check_tol * g)
+        else:
+            agree = self._hline_agrees(f, lines, a)
         f.rejected["hline"] += int((~agree).sum())
         lines, a = lines[agree], a[agree]
         f.alpha[lines] = a
@@ -3053,3 +3057,13 @@ def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c
             verdict[l] = best if (prev == -1 or prev == best) else -2
             if hmax + 1 > hop[l]:
                 hop[l] = hmax + 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _agrees_kernel(check, lines, alpha, lim):
+    """:meth:`Identifier._hline_agrees` of α (K,) for ``lines`` (K,), with lim = hline_check_tol
+    · the step guess (finite)."""
+    ok = np.empty(len(lines), np.bool_)
+    for k in range(len(lines)):
+        ok[k] = _agrees1(check, lines[k], alpha[k], lim)
+    return ok

@@ -294,12 +294,12 @@ def test_motion_vote_fast_equals_reference(monkeypatch):
     """Identifier._motion, compiled and NumPy, on random frames built to reach every branch: the
     neighbour's lines the candidate lines were shifted from (hits), noisy lines (misses), gaps
     wider than the interpolation allows, tied votes, one plane or none in a polarity, two
-    neighbours that agree or disagree, lines already identified or blocked."""
+    neighbours that agree or disagree, lines already identified or blocked, the H-line check."""
     from types import SimpleNamespace
 
     h, w = 120, 160
     rig = default_rig(w, h)
-    n_ident = 0
+    n_ident = n_refused = 0
     for seed in range(120):
         rng = np.random.default_rng(seed)
         ident = Identifier(rig, IdentifyConfig())
@@ -351,6 +351,9 @@ def test_motion_vote_fast_equals_reference(monkeypatch):
         a_f = np.where(rng.uniform(size=L) < 0.2, a_g, np.nan)
         f0 = frame(6, cols0, a_f, pol, np.roll(sil, shift, axis=1), shift,
                    np.where(rng.uniform(size=L) < 0.3, 3.0, 0.0))
+        if seed % 3 == 0:                                    # the H-line check refuses some
+            f0.alpha_check = np.where(rng.uniform(size=(L, 3)) < 0.5,
+                                      rng.choice(planes, (L, 3)), np.nan)
         res = []
         for fast in (True, False):
             monkeypatch.setattr(identify, "_FAST", fast)
@@ -364,7 +367,8 @@ def test_motion_vote_fast_equals_reference(monkeypatch):
             assert getattr(a, name).dtype == getattr(b, name).dtype
             assert np.array_equal(getattr(a, name), getattr(b, name)), (seed, name)
         assert a.rejected == b.rejected
+        n_refused += b.rejected["hline"]
         for k in a.motion_shift:
             assert np.array_equal(a.motion_shift[k][0], b.motion_shift[k][0])
         n_ident += int((b.method == METHOD_MOTION).sum())
-    assert n_ident > 100, n_ident
+    assert n_ident > 100 and n_refused > 10, (n_ident, n_refused)
