@@ -1766,14 +1766,22 @@ class Identifier:
 
     def _depth_rows(self, g: _Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The identified pixels of frame ``g``, sorted by (row, column): row, column, depth,
-        hops."""
+        hops (compiled, ``_FAST``: also each row's first pixel and the largest column, for
+        ``_motion_vote_kernel``)."""
         state = (g.alpha.tobytes(), g.hops.tobytes())
         cached = getattr(g, "depth_rows_cache", None)
-        if cached is not None and cached[0] == state:
+        if cached is not None and cached[0] == state and len(cached[1]) == (6 if _FAST else 4):
             return cached[1]
         o = getattr(g, "rc_order", None)
         if o is None:
             o = g.rc_order = np.lexsort((g.p_col, g.p_row))
+        if _FAST:  # the same, compiled (_depth_rows_kernel), on the pixels in (row, column) order
+            rc = getattr(g, "rc_pixels", None)
+            if rc is None:
+                rc = g.rc_pixels = (g.p_line[o], g.p_vx[o], g.p_row[o], g.p_col[o])
+            out = _depth_rows_kernel(*rc, g.alpha, g.hops, float(self.rig.sx_m))
+            g.depth_rows_cache = (state, out)
+            return out
         a = g.alpha[g.p_line[o]] if g.n_lines else np.zeros(0)
         ok = np.isfinite(a)
         o = o[ok]
@@ -1851,14 +1859,17 @@ class Identifier:
             return
         if not hasattr(f, "motion_shift"):
             f.motion_shift = {}
-        pix = np.flatnonzero(cand[f.p_line])
-        line = f.p_line[pix]
-        rows, cols, vx = f.p_row[pix], f.p_col[pix], f.p_vx[pix]
-        pos = f.l_pol[line] > 0
         sx = self.rig.sx_m
-        step = np.where(pos, st[1], st[-1])
-        n = f.l_n.astype(np.float64)
         L = f.n_lines
+        if not _FAST:
+            pix = np.flatnonzero(cand[f.p_line])
+            line = f.p_line[pix]
+            rows, cols, vx = f.p_row[pix], f.p_col[pix], f.p_vx[pix]
+            pos = f.l_pol[line] > 0
+            step = np.where(pos, st[1], st[-1])
+            n = f.l_n.astype(np.float64)
+        else:
+            cand_lines = np.flatnonzero(cand)
         verdict = np.full(L, -1, np.int64)      # -1: no evidence, -2: neighbours disagree
         hop = np.zeros(L, np.int64)
         # Planes of both polarities in one index: positive ones first.
@@ -1875,6 +1886,18 @@ class Identifier:
                 have_sh = np.zeros(L, bool)
                 f.motion_shift[g.index] = sh = (sh, have_sh)
             sh, have_sh = sh
+            if _FAST:  # the same, compiled (_shift_kernel, _motion_vote_kernel)
+                need = np.flatnonzero(cand & ~have_sh)
+                if len(need):
+                    sh[need] = _shift_kernel(f.sil, g.sil, need, f.l_start, f.p_row, f.p_col,
+                                             int(cfg.motion_margin_px), int(cfg.motion_max_shift_px))
+                    have_sh[need] = True
+                _motion_vote_kernel(cand_lines, f.l_start, f.p_row, f.p_col, f.p_vx, f.l_pol, f.l_n,
+                                    sh, *ref, float(cfg.motion_max_gap * sp), pa_pos, pa_neg,
+                                    float(sx), float(st[1]), float(st[-1]), float(cfg.motion_tol),
+                                    float(cfg.motion_min_fit), float(cfg.motion_min_cover), verdict,
+                                    hop)
+                continue
             for l in np.flatnonzero(cand & ~have_sh):
                 i0, i1 = f.l_start[l], f.l_start[l + 1]
                 c = f.p_col[i0:i1]
@@ -1920,7 +1943,11 @@ class Identifier:
         if len(lines) == 0:
             return
         a = planes[verdict[lines]]
-        agree = self._hline_agrees(f, lines, a)
+        g = self.step_guess() if _FAST and f.alpha_check is not None else float("nan")
+        if np.isfinite(g):  # the same as _hline_agrees, compiled (_agrees_kernel)
+            agree = _agrees_kernel(f.alpha_check, lines, a, self.cfg.hline_check_tol * g)
+        else:
+            agree = self._hline_agrees(f, lines, a)
         f.rejected["hline"] += int((~agree).sum())
         lines, a = lines[agree], a[agree]
         f.alpha[lines] = a
@@ -2814,3 +2841,229 @@ def _bridge_kernel(order, err):
             a = parent[a]
         parent[k] = a
     return parent
+
+
+@numba.njit(cache=True, nogil=True)
+def _shift_kernel(f_sil, g_sil, lines, l_start, p_row, p_col, margin, smax):
+    """:meth:`Identifier._silhouette_shift` of each line in ``lines`` of frame f since frame g
+    (f_sil, g_sil: the (H, W) 0/1 silhouettes). The squared difference of two 0/1 masks is
+    counted exactly, row by row, from the prefix sums of g's row: Σt + Σi − 2·Σt·i, the template
+    taken as its runs of ones (a row equal to the one above adds what that one added); the
+    smallest count wins, ties to the smallest shift (then the positive one), as the
+    reference's. cv2.matchTemplate's float32 sums are these counts to within 1e-13 on the
+    captures checked (38,000 patches), far inside the reference's 1e-6 tie margin."""
+    Wd = f_sil.shape[1]
+    ns = 2 * smax + 1
+    out = np.zeros(len(lines), np.int64)
+    cost = np.zeros(ns, np.int64)
+    row_cost = np.zeros(ns, np.int64)
+    for q in range(len(lines)):
+        l = lines[q]
+        i0, i1 = l_start[l], l_start[l + 1]
+        cmin, cmax = p_col[i0], p_col[i0]
+        for i in range(i0 + 1, i1):
+            if p_col[i] < cmin:
+                cmin = p_col[i]
+            if p_col[i] > cmax:
+                cmax = p_col[i]
+        c0, c1 = int(np.floor(cmin)), int(np.ceil(cmax))
+        r0, r1 = p_row[i0], p_row[i1 - 1]
+        a0, a1 = max(c0 - margin, 0), min(c1 + margin, Wd - 1)
+        wt = a1 - a0 + 1
+        x0 = a0 - smax
+        wi = wt + 2 * smax
+        lo, hi = max(x0, 0), min(x0 + wi, Wd)       # g's columns inside the image
+        pre = np.zeros(wi + 1, np.int64)
+        starts = np.empty(wt, np.int64)
+        ends = np.empty(wt, np.int64)
+        cost[:] = 0
+        for r in range(r0, r1 + 1):
+            if r > r0:
+                same = True
+                for x in range(a0, a1 + 1):
+                    if f_sil[r, x] != f_sil[r - 1, x]:
+                        same = False
+                        break
+                if same:
+                    for x in range(lo, hi):
+                        if g_sil[r, x] != g_sil[r - 1, x]:
+                            same = False
+                            break
+                if same:
+                    for k in range(ns):
+                        cost[k] += row_cost[k]
+                    continue
+            for x in range(wi):
+                xc = x0 + x
+                v = 1 if (xc >= 0 and xc < Wd and g_sil[r, xc] != 0) else 0
+                pre[x + 1] = pre[x] + v
+            nr = 0
+            nt = 0
+            inside = False
+            for x in range(wt):
+                if f_sil[r, a0 + x] != 0:
+                    nt += 1
+                    if not inside:
+                        starts[nr] = x
+                        inside = True
+                else:
+                    if inside:
+                        ends[nr] = x
+                        nr += 1
+                        inside = False
+            if inside:
+                ends[nr] = wt
+                nr += 1
+            for k in range(ns):
+                row_cost[k] = nt + pre[k + wt] - pre[k]
+            for u in range(nr):
+                e, b = ends[u], starts[u]
+                for k in range(ns):
+                    row_cost[k] -= 2 * (pre[k + e] - pre[k + b])
+            for k in range(ns):
+                cost[k] += row_cost[k]
+        best = cost[0]
+        for k in range(1, ns):
+            if cost[k] < best:
+                best = cost[k]
+        kb = -1
+        for k in range(ns):
+            if cost[k] == best and (kb < 0 or abs(k - smax) < abs(kb - smax)):
+                kb = k
+        out[q] = smax - kb
+    return out
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _depth_rows_kernel(line_o, vx_o, row_o, col_o, alpha, hops, sx):
+    """:meth:`Identifier._depth_rows` from the frame's pixels in (row, column) order (their
+    line, vx, row, column), and for the motion vote: ``row_start`` (the first identified pixel
+    of each row; row y's are row_start[y]:row_start[y + 1]) and the largest column (at least 0)."""
+    m = len(line_o)
+    n = 0
+    rr = np.empty(m, row_o.dtype)
+    cc = np.empty(m, col_o.dtype)
+    zz = np.empty(m)
+    hh = np.empty(m, hops.dtype)
+    c_max = 0.0
+    for q in range(m):
+        a = alpha[line_o[q]]
+        if not np.isfinite(a):
+            continue
+        z = sx / (vx_o[q] + a)
+        if np.isfinite(z) and z > 0:
+            rr[n] = row_o[q]
+            cc[n] = col_o[q]
+            zz[n] = z
+            hh[n] = hops[line_o[q]]
+            if cc[n] > c_max:
+                c_max = cc[n]
+            n += 1
+    rr, cc, zz, hh = rr[:n], cc[:n], zz[:n], hh[:n]
+    n_rows = rr[n - 1] + 2 if n else 1
+    row_start = np.empty(n_rows, np.int64)
+    j = 0
+    for y in range(n_rows):
+        while j < n and rr[j] < y:
+            j += 1
+        row_start[y] = j
+    return rr, cc, zz, hh, row_start, c_max
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c, z, h,
+                        row_start, c_max, max_gap, pa_pos, pa_neg, sx, step_pos, step_neg, tol_k,
+                        min_fit, min_cover, verdict, hop):
+    """One neighbour's vote of :meth:`Identifier._motion` for the candidate ``lines``: each
+    pixel's depth interpolated in the neighbour's rows (r, c, z, h, row_start, c_max:
+    :meth:`_depth_rows`) after the line's shift ``sh``, the nearest trusted plane of the line's
+    polarity, the hits within the tolerance; the plane with most hits (ties: the lower index,
+    positive planes first) if it passes the fit and cover tests updates ``verdict`` and ``hop``
+    in place. The same operations as the NumPy code, pixel by pixel; the search for the pixel's
+    key r·span + c runs in its row only, which finds the same pair of pixels of the row (keys
+    rise with the row, then the column), and none where the NumPy code finds none in the row."""
+    qmax = 0.0                                   # the shifted columns' max(initial=0.0)
+    for l in lines:
+        for i in range(l_start[l], l_start[l + 1]):
+            x = p_col[i] - sh[l]
+            if x > qmax:
+                qmax = x
+    top = qmax if qmax > c_max else c_max        # Python's max(c_max, cols_max)
+    span = top + 2.0 * max_gap + 10.0
+    n_rows = len(row_start) - 1
+    n_pos = len(pa_pos)
+    cnt = np.zeros(n_pos + len(pa_neg), np.int64)
+    abs_sx = np.abs(sx)
+    for l in lines:
+        pos = l_pol[l] > 0
+        pa = pa_pos if pos else pa_neg
+        off = 0 if pos else n_pos
+        step = step_pos if pos else step_neg
+        npa = len(pa)
+        cover = 0
+        nhit = 0
+        hmax = 0
+        for i in range(l_start[l], l_start[l + 1]):
+            row = p_row[i]
+            if row < 0 or row >= n_rows:
+                continue
+            col = p_col[i] - sh[l]
+            key = row * span + col
+            lo, hi = row_start[row], row_start[row + 1]
+            e = hi
+            while lo < hi:                       # the first key >= key in the row
+                mid = (lo + hi) >> 1
+                if r[mid] * span + c[mid] < key:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo <= row_start[row] or lo >= e:
+                continue
+            j0, j1 = lo - 1, lo
+            dc = c[j1] - c[j0]
+            if not dc <= max_gap:
+                continue
+            t = (col - c[j0]) / max(dc, 1e-9)
+            zr = z[j0] + t * (z[j1] - z[j0])
+            if not np.isfinite(zr):
+                continue
+            cover += 1
+            if npa == 0:
+                continue
+            a_ref = sx / zr - p_vx[i]
+            jj = min(max(_search_left(pa, a_ref), 1), max(npa - 1, 1))
+            jj0 = min(max(jj - 1, 0), npa - 1)
+            pick = jj0
+            if npa > 1 and not np.abs(pa[jj0] - a_ref) <= np.abs(pa[jj] - a_ref):
+                pick = min(jj, npa - 1)
+            zk = sx / (p_vx[i] + pa[pick])
+            tol = tol_k * zr * zr * step / abs_sx
+            if np.abs(zk - zr) < tol:
+                cnt[pick + off] += 1
+                nhit += 1
+                hr = max(h[j0], h[j1])
+                if hr > hmax:
+                    hmax = hr
+        if nhit == 0:
+            continue
+        best, bc = -1, 0
+        for k in range(off, off + npa):          # the most hits, ties to the lower index
+            if cnt[k] > bc:
+                best, bc = k, cnt[k]
+            cnt[k] = 0
+        nl = float(l_n[l])
+        if bc > min_fit * nl and cover >= max(3.0, min_cover * nl):
+            prev = verdict[l]
+            verdict[l] = best if (prev == -1 or prev == best) else -2
+            if hmax + 1 > hop[l]:
+                hop[l] = hmax + 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _agrees_kernel(check, lines, alpha, lim):
+    """:meth:`Identifier._hline_agrees` of α (K,) for ``lines`` (K,), with lim = hline_check_tol
+    · the step guess (finite)."""
+    ok = np.empty(len(lines), np.bool_)
+    for k in range(len(lines)):
+        ok[k] = _agrees1(check, lines[k], alpha[k], lim)
+    return ok
