@@ -49,9 +49,11 @@ speed). The stage is split so that a streaming pipeline can hold a few frames' e
      Columns that a chosen curve bridges take its row where the band is still there, weaker
      (hysteresis).
    * **Sub-pixel centre.** The centroid of the row-smoothed residual above half its peak within
-     half a band height (a complete band is symmetric about its centre) — or, where the band
-     lies on a slope or is partly covered, the middle of its two edges if they are a band
-     height apart (``edge_width_tol``, ``edge_shift_px``).
+     half a band height (a complete band is symmetric about its centre; the smoothing takes
+     only the columns of the centre's own curve) — or, where the band lies on a slope or is
+     partly covered, the middle of its two edges if they are a band height apart
+     (``edge_width_tol``, ``edge_shift_px``); where an edge of the static scene cuts a band
+     narrower (``cut_width``), half a band height from its intact end.
    * **Kinks** (optional, ``kink_px``). A centre that leaves the median of its neighbours along
      the row for a column or two (a band cut by an occluding edge, a late switch between two
      curves) is dropped: ambiguous is better dropped than wrong.
@@ -916,6 +918,73 @@ def _band_centre(prof_img: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: fl
     return np.where(use, mid, cen)
 
 
+def _gauss(sigma_px: float) -> np.ndarray:
+    """The normalised Gaussian weights of :func:`_smooth_rows` ((2⌈3σ⌉ + 1,) float32)."""
+    if sigma_px <= 0:
+        return np.ones(1, np.float32)
+    k = int(math.ceil(3 * sigma_px))
+    x = np.arange(-k, k + 1, dtype=np.float64)
+    w = np.exp(-0.5 * (x / sigma_px) ** 2)
+    return (w / w.sum()).astype(np.float32)
+
+
+@numba.njit(cache=True, nogil=True)
+def _curve_smooth(res, rs, rows, cols, lab, w, half):
+    """``rs`` (the residual smoothed along rows) where, around each chosen centre (rows
+    ``rows[q] ± half`` of column ``cols[q]``), the smoothing takes only the columns whose chosen
+    curve is the centre's own (``lab``: curve per column, −1 none): another surface's band a
+    few rows away (a book's edge) or its absence does not pull the centroid."""
+    H, W = res.shape
+    k = (w.shape[0] - 1) // 2
+    out = rs.copy()
+    for q in range(rows.shape[0]):
+        c = cols[q]
+        me = lab[c]
+        a = max(rows[q] - half, 0)
+        b = min(rows[q] + half, H - 1)
+        for r in range(a, b + 1):
+            acc = 0.0
+            ws = 0.0
+            for t in range(-k, k + 1):
+                j = c + t
+                if j < 0 or j >= W or lab[j] != me:
+                    continue
+                acc += w[t + k] * res[r, j]
+                ws += w[t + k]
+            out[r, c] = acc / ws
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _edge_strength(o0, o1, top, bot, cols, half_cols):
+    """How strongly what stays put (the per-pixel minimum of the two other frames) steps along
+    the column at each end of a band run: the largest |S(r + 1) − S(r − 1)| / 2 within ±2 rows
+    of the end and ±``half_cols`` columns. Returns (at the top, at the bottom), (N,) each."""
+    H, W = o0.shape
+    n = cols.shape[0]
+    g_top = np.zeros(n, np.float64)
+    g_bot = np.zeros(n, np.float64)
+    for q in range(n):
+        for side in range(2):
+            e = top[q] if side == 0 else bot[q]
+            if not np.isfinite(e):
+                continue
+            r0 = int(math.floor(e + 0.5))
+            best = 0.0
+            for r in range(max(r0 - 2, 1), min(r0 + 2, H - 2) + 1):
+                for j in range(max(cols[q] - half_cols, 0), min(cols[q] + half_cols, W - 1) + 1):
+                    a = min(o0[r + 1, j], o1[r + 1, j])
+                    b = min(o0[r - 1, j], o1[r - 1, j])
+                    g = 0.5 * abs(a - b)
+                    if g > best:
+                        best = g
+            if side == 0:
+                g_top[q] = best
+            else:
+                g_bot[q] = best
+    return g_top, g_bot
+
+
 @numba.njit(cache=True, nogil=True)
 def _drop_kinks(row_px, half, max_dev):
     """``row_px`` with NaN where a found row lies more than ``max_dev`` rows from the median of
@@ -991,6 +1060,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  motion_window_px: int = 3, own_residual: float = 1.0,
                  edge_width_tol: float = 0.25, edge_shift_px: float = 0.3,
                  kink_px: float = 0.0, kink_half_px: int = 2,
+                 centre_same_curve: bool = True, cut_width: float = 0.9,
+                 cut_ratio: float = 3.0, cut_dn: float = 3.0, cut_window_px: int = 4,
                  _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
 
@@ -1115,13 +1186,35 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         columns walk 2.08 → 1.82 %, objects 1.50 → 1.42 %, planes 1.35 → 1.32 %, recall within
         1 px −0.1 point). Off by default: it also drops a whole band at the frame's border
         whose centre jitters by 0.8 px from column to column.
+    centre_same_curve : bool, keyword-only
+        The residual's smoothing along rows before the centre (``centre_smooth_px``) takes only
+        the columns that the chosen path gives to the centre's own curve (default True): where
+        the line steps between surfaces (a book's edge) the other surface's band a few rows
+        away no longer pulls the centroid (30 frames at 640×480, with the cut test below off:
+        recall within 1 px walk 0.964 → 0.965, false columns 2.08 → 2.00 %; objects 1.50 →
+        1.47 %; planes 1.35 → 1.33 %).
+    cut_width, cut_ratio, cut_dn, cut_window_px : keyword-only
+        A band cut by an edge. Where the bright run at half maximum is narrower than
+        ``cut_width`` band heights (default 0.9; 0: no such test) and at least ``min_width``,
+        and what stays put in the other frames (their per-pixel minimum) steps along the column
+        at one end of the run (the largest half central difference within ±2 rows of the end
+        and ±``cut_window_px`` columns, default 4: a dark stripe hides the step) more than
+        ``cut_ratio`` times (default 3) as strongly as at the other end and by more than
+        ``cut_dn`` DN (default 3), that end is an occluding edge or a fold (a book's top, the
+        subject's outline) and the band was cut there: its centre is half a band height from
+        its other, intact end (the centroid of a cut band leans away from the cut). Residual
+        candidates only (not the low-level whole bands). 30 frames at 640×480 (with
+        ``centre_same_curve``): recall within 1 px walk 0.965 → 0.967, objects 0.977 → 0.979,
+        planes 0.981 → 0.985; false columns 2.00 → 1.84 %, 1.47 → 1.26 %, 1.33 → 0.97 %.
     xor_tol_px : int, keyword-only
         Tolerance of "the same place" of the mask XOR, pixels (default 1).
     height_px : float, keyword-only
         Band height, pixels (default 7.5).
     _trace : dict, optional, keyword-only
         For measurement only (``bench/bench_hline.py``): filled with the candidates (rows,
-        columns) left after each stage, keys ``peaks``, ``motion``, ``shape``, ``curves``.
+        columns) left after each stage, keys ``peaks``, ``motion``, ``shape``, ``curves``; and
+        ``final``: the chosen columns, their candidate rows, the top and bottom of their bright
+        run at half maximum, their centres and sources (0: residual, 1: the frame's own).
 
     Returns
     -------
@@ -1151,7 +1244,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         oown.append(oo)
     ints = dict(xor_tol_px=xor_tol_px, link_gap_px=link_gap_px, bridge_gap_px=bridge_gap_px,
                 min_length_px=min_length_px, motion_grow_px=motion_grow_px,
-                motion_window_px=motion_window_px, kink_half_px=kink_half_px)
+                motion_window_px=motion_window_px, kink_half_px=kink_half_px,
+                cut_window_px=cut_window_px)
     for name, v in ints.items():
         if int(v) < 0:
             raise InputError(f"{name} must be >= 0, got {v!r}")
@@ -1162,7 +1256,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("low_level", low_level), ("low_width", low_width),
                     ("residual_asymmetry", residual_asymmetry), ("motion_dn", motion_dn),
                     ("own_residual", own_residual), ("edge_width_tol", edge_width_tol),
-                    ("edge_shift_px", edge_shift_px), ("kink_px", kink_px)):
+                    ("edge_shift_px", edge_shift_px), ("kink_px", kink_px),
+                    ("cut_width", cut_width), ("cut_ratio", cut_ratio), ("cut_dn", cut_dn)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
@@ -1325,13 +1420,38 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
 
     # Sub-pixel centre: centroid of the residual's band (of the response without other frames).
     if res is not None:
-        out[cols] = _band_centre(rs, rows, cols, h, float(edge_width_tol),
+        rc = rs
+        if centre_same_curve and len(cols):
+            lab = np.full(W, -1, np.int64)
+            lab[cols] = curve[cols]
+            rc = _curve_smooth(res, rs, rows.astype(np.int64), cols.astype(np.int64), lab,
+                               _gauss(float(centre_smooth_px)), int(math.ceil(0.5 * h)) + 3)
+        out[cols] = _band_centre(rc, rows, cols, h, float(edge_width_tol),
                                  float(edge_shift_px))
+        if cut_width > 0 and len(cols):
+            # A band cut by an edge: the centre from its intact side.
+            cut = ~np.isfinite(mids) & (srcs == 0)
+            if cut.any():
+                ci = np.nonzero(cut)[0]
+                t5, b5 = _band_run(rc, rows[ci], cols[ci], h, 0.5, 0.0)
+                wd = b5 - t5
+                nar = (wd < float(cut_width) * h) & (wd >= float(min_width) * h)
+                ci, t5, b5 = ci[nar], t5[nar], b5[nar]
+                if len(ci):
+                    g_top, g_bot = _edge_strength(oresp[0], oresp[-1], t5, b5, cols[ci],
+                                                  int(cut_window_px))
+                    top_cut = (g_top > float(cut_ratio) * g_bot) & (g_top > float(cut_dn))
+                    bot_cut = (g_bot > float(cut_ratio) * g_top) & (g_bot > float(cut_dn))
+                    out[cols[ci[top_cut]]] = b5[top_cut] - 0.5 * h
+                    out[cols[ci[bot_cut]]] = t5[bot_cut] + 0.5 * h
         # A band whose brightness steps inside it: the middle of its extent.
         low = np.isfinite(mids)
         out[cols[low]] = mids[low]
     else:
         out[cols] = _centroid(sresp, rows, cols, h)
+    if _trace is not None and res is not None:
+        t5, b5 = _band_run(rs, rows, cols, h, 0.5, 0.0)
+        _trace["final"] = (cols.copy(), rows.copy(), t5, b5, out[cols].copy(), srcs.copy())
     if kink_px > 0:
         out = _drop_kinks(out, int(kink_half_px), float(kink_px))
     return HLine(row_px=out)

@@ -126,9 +126,12 @@ def test_kink_test_drops_more_false_columns_than_hits(scenes):
         on = _figures(rec, cands, kink_px=0.6)
         n_false_off = off["m1"]["n_found"] - off["m1"]["n_hit"]
         n_false_on = on["m1"]["n_found"] - on["m1"]["n_hit"]
-        # measured (false dropped, hits lost): objects 11, 5; walk 14, 3
+        # measured (false dropped, hits lost): objects 14, 7; walk 16, 9 (before the centre
+        # from a cut band's intact side, which moves some centres off their neighbours: 11, 5;
+        # 14, 3)
         assert n_false_off - n_false_on >= 8, (name, off["m1"], on["m1"])
-        assert off["m1"]["n_hit"] - on["m1"]["n_hit"] <= 8, (name, off["m1"], on["m1"])
+        assert off["m1"]["n_hit"] - on["m1"]["n_hit"] <= 12, (name, off["m1"], on["m1"])
+        assert off["m1"]["n_hit"] - on["m1"]["n_hit"] < n_false_off - n_false_on
         assert on["m1"]["false_fraction"] < off["m1"]["false_fraction"]
 
 
