@@ -62,9 +62,13 @@ speed). The stage is split so that a streaming pipeline can hold a few frames' e
    the path) are compiled with numba; ``bench/bench_features.py`` measures the stage.
 
 Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480, offline): recall
-within 1 px / false found columns 0.955 / 1.7 % (walk), 0.973 / 0.5 % (objects), 0.983 / 0.24 %
-(planes). What is left: bands split over two surfaces a few rows apart (a bookshelf's front and
-the books behind it) and bands cut at occluding edges (refused), the moving subject's outline.
+within 1 px / false found columns 0.969 / 1.8 % (walk), 0.979 / 1.2 % (objects), 0.985 / 1.0 %
+(planes); against every crossing of the laser plane with a surface
+(``evaluate.hline_geometric_metrics``) false 1.5 / 1.0 / 0.8 %. What is left: the bookshelf
+(about half of the misses and of the false columns in every scene: bands split over a book's
+thin top face and its front, or over two surfaces a few rows apart, and the book's edges, where
+the row smoothing mixes the two sides), bands cut to less than half (refused), the moving
+subject's outline.
 
 Frames are normalised to float32 on an 8-bit scale (uint8 as is, uint16 × 255/65535, float
 taken as already on that scale), so thresholds are in 8-bit digital numbers (DN) whatever the
@@ -1052,14 +1056,14 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  residual_asymmetry: float = 0.5, min_width: float = 0.5, max_width: float = 1.6,
                  motion_dn: float = 6.0, motion_grow_px: int = 9, own_ratio: float = 0.5,
                  saturation_dn: float | None = 255.0, low_level: float = 0.15,
-                 low_width: float = 0.8, min_length_px: int = 3, link_gap_px: int = 2,
+                 low_width: float = 0.8, min_length_px: int = 3, link_gap_px: int = 4,
                  bridge_gap_px: int = 6,
                  enter_cost: float = 150.0, jump_cost: float = 150.0,
                  gap_threshold: float | None = None, centre_smooth_px: float = 2.0,
                  xor_tol_px: int = 1, height_px: float = HEIGHT_PX, moving_own: bool = True,
                  motion_window_px: int = 3, own_residual: float = 1.0,
                  edge_width_tol: float = 0.25, edge_shift_px: float = 0.3,
-                 kink_px: float = 0.0, kink_half_px: int = 2,
+                 kink_px: float = 1.0, kink_half_px: int = 2,
                  centre_same_curve: bool = True, cut_width: float = 0.9,
                  cut_ratio: float = 3.0, cut_dn: float = 3.0, cut_window_px: int = 4,
                  _trace=None) -> HLine:
@@ -1148,7 +1152,10 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     min_length_px : int, keyword-only
         Curves spanning fewer columns are dropped before the choice of rows (default 3).
     link_gap_px : int, keyword-only
-        A curve may skip up to this many columns without a candidate (default 2).
+        A curve may skip up to this many columns without a candidate (default 4; 2 before:
+        the band on the floor between the subject's legs, in pieces where the legs moved,
+        was left as curves too short to choose; 30 frames at 640×480, walk recall within 1 px
+        0.967 → 0.970, false columns 1.84 → 1.88 %, objects and planes unchanged).
     bridge_gap_px : int, keyword-only
         … and up to this many when it goes on in the same row, ±1 (default 6: the dark gaps
         between books, where the laser lights almost nothing).
@@ -1177,15 +1184,16 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         (walk, 30 frames at 640×480: recall within 1 px 0.960 → 0.964, false columns 2.5 % →
         2.1 %; objects 0.976 → 0.977, 1.6 % → 1.5 %; planes unchanged).
     kink_px, kink_half_px : keyword-only
-        A found centre more than ``kink_px`` rows (default 0: no such test; 0.6 suggested) from the
+        A found centre more than ``kink_px`` rows (default 1; 0: no such test) from the
         median of the found centres in the ``kink_half_px`` columns on either side (default
         2; itself included, at least ``kink_half_px`` + 1 of them) is dropped: the line is
         smooth along a surface and steps between surfaces, so a centre that leaves its
         neighbours for a column or two is a band cut by an edge or a late switch between two
-        curves — ambiguous, better dropped than wrong (0.6, 30 frames at 640×480: false
-        columns walk 2.08 → 1.82 %, objects 1.50 → 1.42 %, planes 1.35 → 1.32 %, recall within
-        1 px −0.1 point). Off by default: it also drops a whole band at the frame's border
-        whose centre jitters by 0.8 px from column to column.
+        curves — ambiguous, better dropped than wrong. 30 frames at 640×480 (with the cut
+        test and ``link_gap_px`` 4): 1 drops false columns walk 1.88 → 1.76 %, objects 1.25 →
+        1.22 %, planes 0.97 → 0.96 % for at most 0.02 point of recall within 1 px; 0.6 drops
+        more of both (walk 1.84 → 1.61 %, recall −0.13 point) and a whole band at the frame's
+        border whose centre jitters by 0.8 px from column to column.
     centre_same_curve : bool, keyword-only
         The residual's smoothing along rows before the centre (``centre_smooth_px``) takes only
         the columns that the chosen path gives to the centre's own curve (default True): where

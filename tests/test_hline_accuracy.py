@@ -122,12 +122,12 @@ def test_kink_drops_a_centre_that_leaves_its_neighbours_keeps_steps_and_slopes()
 def test_kink_test_drops_more_false_columns_than_hits(scenes):
     for name in ("objects", "walk"):
         rec, cands = scenes[name]
-        off = _figures(rec, cands)
+        off = _figures(rec, cands, kink_px=0.0)
         on = _figures(rec, cands, kink_px=0.6)
         n_false_off = off["m1"]["n_found"] - off["m1"]["n_hit"]
         n_false_on = on["m1"]["n_found"] - on["m1"]["n_hit"]
-        # measured (false dropped, hits lost): objects 14, 7; walk 16, 9 (before the centre
-        # from a cut band's intact side, which moves some centres off their neighbours: 11, 5;
+        # measured (false dropped, hits lost): objects 14, 7; walk 16, 8 (before the centre
+        # from a cut band's intact end, which moves some centres off their neighbours: 11, 5;
         # 14, 3)
         assert n_false_off - n_false_on >= 8, (name, off["m1"], on["m1"])
         assert off["m1"]["n_hit"] - on["m1"]["n_hit"] <= 12, (name, off["m1"], on["m1"])
@@ -142,6 +142,70 @@ def test_bad_kink_parameters_raise_one_line(scenes):
         with pytest.raises(InputError, match=msg):
             locate_hline(cands[1][1], cands[1][0], prev_response=cands[0][1],
                          next_response=cands[2][1], **kw)
+
+
+# ---------------------------------------------------------------------------------------------
+# Cut bands and steps (synthetic, exact truth)
+# ---------------------------------------------------------------------------------------------
+
+def _band_rows(n_rows, lo, hi, amp):
+    """(n_rows, 1): ``amp`` times the overlap of each row [r − ½, r + ½] with [lo, hi]."""
+    r = np.arange(n_rows, dtype=np.float64)[:, None]
+    return amp * np.clip(np.minimum(r + 0.5, hi) - np.maximum(r - 0.5, lo), 0.0, 1.0)
+
+
+def _locate3(frames, **kw):
+    c = [hline_candidates(f) for f in frames]
+    return locate_hline(c[1][1], c[1][0], prev_response=c[0][1], next_response=c[2][1],
+                        **kw).row_px
+
+
+def _cut_frames(centre=100.25, edge=99.5, h=7.5, n_rows=200, n_cols=64):
+    """A far dim surface above row ``edge``, a near bright one below; this frame's band
+    (centre ``centre``) lies on the near one, its part above the edge is elsewhere (cut); the
+    other two frames' bands lie far away."""
+    scene = np.where(np.arange(n_rows)[:, None] < edge, 40.0, 120.0) * np.ones((1, n_cols))
+    cur = scene + _band_rows(n_rows, max(centre - h / 2, edge), centre + h / 2, 60.0)
+    prev = scene + _band_rows(n_rows, 30 - h / 2, 30 + h / 2, 60.0)
+    nxt = scene + _band_rows(n_rows, 170 - h / 2, 170 + h / 2, 60.0)
+    return [f.astype(np.float32) for f in (prev, cur, nxt)]
+
+
+def test_a_band_cut_by_an_edge_is_centred_from_its_intact_end():
+    frames = _cut_frames()               # the band's top 3 of 7.5 rows are cut off at row 99.5
+    found = _locate3(frames)
+    assert np.isfinite(found).all()
+    np.testing.assert_allclose(found, 100.25, atol=0.02)
+    # without the test, the centroid of the visible part (rows 99.5–104): 1.25 rows low
+    np.testing.assert_allclose(_locate3(frames, cut_width=0.0), 101.5, atol=0.02)
+    # upside down: the cut at the bottom, the centre from the top
+    flipped = _locate3([f[::-1].copy() for f in frames])
+    np.testing.assert_allclose(199.0 - flipped, 100.25, atol=0.02)
+
+
+def test_a_step_between_surfaces_does_not_pull_the_centres_beside_it():
+    n_rows, n_cols, h = 200, 64, 7.5
+    scene = np.full((n_rows, n_cols), 60.0)
+    cur = scene.copy()
+    cur[:, :32] += _band_rows(n_rows, 100 - h / 2, 100 + h / 2, 50.0)
+    cur[:, 32:] += _band_rows(n_rows, 104 - h / 2, 104 + h / 2, 50.0)
+    frames = [f.astype(np.float32) for f in (scene + _band_rows(n_rows, 26, 34, 50.0), cur,
+                                               scene + _band_rows(n_rows, 166, 174, 50.0))]
+    truth = np.r_[np.full(32, 100.0), np.full(32, 104.0)]
+    found = _locate3(frames)
+    assert np.isfinite(found).all()
+    assert np.abs(found - truth).max() <= 0.01
+    # smoothing across the step pulls the columns beside it (measured 0.18 rows)
+    assert np.abs(_locate3(frames, centre_same_curve=False) - truth).max() > 0.1
+
+
+def test_bad_cut_parameters_raise_one_line():
+    frames = _cut_frames()
+    for kw, msg in (({"cut_width": -1.0}, "cut_width must be a finite number >= 0"),
+                    ({"cut_ratio": float("nan")}, "cut_ratio must be a finite number >= 0"),
+                    ({"cut_window_px": -1}, "cut_window_px must be >= 0")):
+        with pytest.raises(InputError, match=msg):
+            _locate3(frames, **kw)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -166,10 +230,12 @@ def test_geometric_crossings_hold_every_first_lit_crossing(scenes):
 
 
 @pytest.mark.parametrize("name, recall, false1, false3, geo1", [
-    # measured: objects recall 0.951, false 4.9 % (1 px), 2.0 % (3 px), geometric 4.3 %;
-    #           walk 0.924, 6.3 %, 2.7 %, 5.4 %
-    ("objects", 0.93, 0.055, 0.025, 0.05),
-    ("walk", 0.90, 0.07, 0.035, 0.06),
+    # measured: objects recall 0.952, false 4.6 % (1 px), 2.0 % (3 px), geometric 3.9 %;
+    #           walk 0.927, 5.7 %, 2.4 %, 4.8 %
+    # (before the cut test, the curve-only centre smoothing, link_gap_px 4 and kink_px 1:
+    #  objects 0.951, 4.9 %, 2.0 %, 4.3 %; walk 0.924, 6.3 %, 2.7 %, 5.4 %)
+    ("objects", 0.94, 0.05, 0.023, 0.043),
+    ("walk", 0.915, 0.062, 0.028, 0.053),
 ])
 def test_hline_figures_320(scenes, name, recall, false1, false3, geo1):
     rec, cands = scenes[name]
