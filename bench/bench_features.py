@@ -13,7 +13,9 @@ work and does not depend on other processes' load) — and the figures against g
   continuous surface within 1 (3) px, lit or not (``evaluate.hline_geometric_metrics``: the
   first figure less what the truth's laser-shadow mask and first-crossing rule count as false);
 * V-lines: recall of true stripe-edge pixels on the foreground within 0.5 px (all of them, and
-  those at least 3 px from the subject's outline), median sub-pixel error, the same on
+  those at least 3 px from the subject's outline), median sub-pixel error, precision (found
+  pixels with no true edge of any plane within 0.5 px, ``evaluate.vline_precision_metrics``:
+  all of them, and those on the true foreground), the same on
   fronto-parallel foreground surfaces (the ``planes`` scene's board), segments that join
   foreground and background, and *impure* segments (``evaluate.vline_purity_metrics``: more
   than 10 % of their pixels not on the true stripe edge that most of them follow — the pixels a
@@ -30,6 +32,7 @@ The last line printed is one JSON object with everything.
     python bench/bench_features.py --scene walk --frames 30
     python bench/bench_features.py --scene walk --frames 30 --waveform sawtooth --sx -0.45
     python bench/bench_features.py --rec REC
+    python bench/bench_features.py --scene walk --frames 30 --envelope-guard-rule any
 """
 from __future__ import annotations
 
@@ -50,8 +53,9 @@ from irdepth.silhouette import background_model, ir_silhouette
 from irdepth.vlines import detect_vlines
 
 
-def run(rec_path: Path, *, live: bool = False) -> dict:
+def run(rec_path: Path, *, live: bool = False, vline_kw: dict | None = None) -> dict:
     rec = Recording(rec_path)
+    vkw = dict(vline_kw or {})   # extra detect_vlines keywords (e.g. envelope_guard_rule)
     rig = rec.rig
     n = rec.n_ir
     H, W = rig.ir_camera.shape
@@ -100,6 +104,7 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
     purity = {"vline_purity": dict.fromkeys(pkeys, 0),
               "vline_purity_unsplit": dict.fromkeys(pkeys, 0)}
     vf0 = ([], [], [])
+    vall, vf_fg = ([], [], []), ([], [], [])  # all true edge pixels; found pixels on the subject
     sil, sil_true, sil_lit = [], [], []
     n_seg = 0
     for i in range(n):
@@ -121,7 +126,7 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         t["silhouette"] += time.perf_counter() - t0
         cpu["silhouette"] += time.thread_time() - c0
         t0, c0 = time.perf_counter(), time.thread_time()
-        v = detect_vlines(frames[i], s, hline=h)
+        v = detect_vlines(frames[i], s, hline=h, **vkw)
         t["vlines"] += time.perf_counter() - t0
         cpu["vlines"] += time.thread_time() - c0
         n_seg += v.n_segments
@@ -142,8 +147,8 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
 
         tr, tc, ta, tp, on = ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"], lit,
                                             mask=fg)
-        v0 = detect_vlines(frames[i], s, hline=h, split=False,  # as linked (not timed)
-                           min_relative_strength=0.0, min_pattern_support=0.0)
+        v0 = detect_vlines(frames[i], s, hline=h, **dict(vkw, split=False,  # as linked
+                           min_relative_strength=0.0, min_pattern_support=0.0))  # (not timed)
         for name, vv in (("vline_purity", v), ("vline_purity_unsplit", v0)):
             pm = ev.vline_purity_metrics(vv.row, vv.col_px, vv.start, vv.polarity, tr, tc, tp, ta)
             for k in pkeys:
@@ -151,8 +156,14 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         for a, b in zip(vf0, (v0.row + i * (H + 1), v0.col_px,
                               v0.polarity[v0.segment_of_pixel])):
             a.append(b)
-        tr, tc, tp = tr[on], tc[on], tp[on]
         off = i * (H + 1)  # rows of different frames must not match
+        vfp = v.polarity[v.segment_of_pixel]
+        on_f = fg[v.row, np.clip(np.rint(v.col_px).astype(int), 0, W - 1)]
+        for lst, arrs in ((vall, (tr + off, tc, tp)),
+                          (vf_fg, (v.row[on_f] + off, v.col_px[on_f], vfp[on_f]))):
+            for a, b in zip(lst, arrs):
+                a.append(b)
+        tr, tc, tp = tr[on], tc[on], tp[on]
         for lst, arrs in ((vf, (v.row + off, v.col_px, v.polarity[v.segment_of_pixel])),
                           (vt, (tr + off, tc, tp))):
             for a, b in zip(lst, arrs):
@@ -201,6 +212,12 @@ def run(rec_path: Path, *, live: bool = False) -> dict:
         for name, tru in (("vlines", vt), ("vlines_interior", vt_in), ("vlines_flat", vt_flat)):
             tt = [np.concatenate(x) for x in tru]
             out[name] = ev.vline_metrics(*cat, *tt) if len(tt[0]) else None
+        # Precision: found pixels with no true edge (any plane, foreground or background) within
+        # 0.5 px — all of them, and those on the true foreground.
+        ta_ = [np.concatenate(x) for x in vall]
+        out["vline_precision"] = ev.vline_precision_metrics(*cat, *ta_)
+        out["vline_precision_fg"] = ev.vline_precision_metrics(
+            *[np.concatenate(x) for x in vf_fg], *ta_)
         out["vline_mixing"] = dict(mixed, mixed_fraction=mixed["n_mixed"] /
                                    max(mixed["n_segments"], 1))
         out["vlines_unsplit"] = ev.vline_metrics(*[np.concatenate(x) for x in vf0],
@@ -245,13 +262,16 @@ def main(argv=None) -> int:
                     help="clean the H-line with the two previous frames (causal) instead of the "
                          "previous and the next")
     ap.add_argument("--keep", type=Path, help="where to keep the simulated recording")
+    ap.add_argument("--envelope-guard-rule", default="all", choices=["all", "any"],
+                    help="detect_vlines' envelope_guard_rule (default all)")
     ap.add_argument("--cv-threads", type=int, default=1,
                     help="OpenCV threads (default 1: the CPU time then counts all the work)")
     a = ap.parse_args(argv)
     cv2.setNumThreads(a.cv_threads)
+    vkw = dict(envelope_guard_rule=a.envelope_guard_rule)
 
     if a.rec is not None:
-        res = run(a.rec, live=a.live)
+        res = run(a.rec, live=a.live, vline_kw=vkw)
     else:
         import dataclasses
 
@@ -272,7 +292,7 @@ def main(argv=None) -> int:
                      seed=a.seed, overwrite=True)
             print(f"simulated {a.scene} {a.width}×{a.height}, {a.frames} frames in "
                   f"{time.perf_counter() - t0:.1f} s", file=sys.stderr)
-            res = run(path, live=a.live)
+            res = run(path, live=a.live, vline_kw=vkw)
             res["scene"] = a.scene
 
     print("ms per frame (wall): " + "  ".join(f"{k} {v}" for k, v in res["ms_per_frame"].items()))
@@ -289,6 +309,9 @@ def main(argv=None) -> int:
     for name in ("vlines", "vlines_unsplit", "vlines_interior", "vlines_flat"):
         if name in res:
             print(f"{name:16s} {_fmt(res[name], vk)}")
+    for name in ("vline_precision", "vline_precision_fg"):
+        if name in res:
+            print(f"{name:16s} {_fmt(res[name], ('false_fraction', 'n_false', 'n_found'))}")
     if "vline_mixing" in res:
         print(f"{'vline_mixing':16s} {_fmt(res['vline_mixing'], ('n_segments', 'n_mixed'))}")
         pk = ("n_segments", "n_impure", "impure_pixel_fraction", "n_mixed",

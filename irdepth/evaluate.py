@@ -803,3 +803,40 @@ def hline_geometric_metrics(found_rows: np.ndarray, crossing_rows: np.ndarray,
     n_f = int(has_f.sum())
     n_false = int((has_f & ~(d <= tol_px)).sum())
     return dict(false_fraction=n_false / n_f if n_f else 0.0, n_found=n_f, n_false=n_false)
+
+
+def vline_precision_metrics(found_rows, found_cols, found_pol, true_rows, true_cols, true_pol, *,
+                            tol_px: float = 0.5) -> dict:
+    """Found V-line pixels with no true stripe-edge pixel of the same polarity in the same row
+    within ``tol_px`` (the false side of :func:`vline_metrics`' recall).
+
+    Parameters
+    ----------
+    found_rows, found_cols, found_pol : ndarray (N,)
+        Found line pixels (row, sub-pixel column, polarity ±1).
+    true_rows, true_cols, true_pol : ndarray (M,)
+        True stripe-edge pixels (:func:`true_vedges`); pass all of them, foreground and
+        background, when the found pixels run on both.
+    tol_px : float, keyword-only
+        Greatest |column − true column| of a true found pixel (default 0.5 px).
+
+    Returns
+    -------
+    dict
+        ``n_found``, ``n_false`` and ``false_fraction`` (of the found pixels; 0 when none is
+        found). A found pixel 0.5–1.5 px off its true edge counts as false here (and as a miss
+        in the recall).
+    """
+    fr = np.asarray(found_rows, np.int64)
+    fc = np.asarray(found_cols, np.float64)
+    fp = np.asarray(found_pol)
+    tr = np.asarray(true_rows, np.int64)
+    tc = np.asarray(true_cols, np.float64)
+    tp = np.asarray(true_pol)
+    dist = np.full(len(fr), np.inf)
+    for p in (-1, 1):
+        a, b = fp == p, tp == p
+        dist[a], _ = match_row_points(fr[a], fc[a], tr[b], tc[b], tol_px)
+    n_false = int((dist > tol_px).sum())
+    return dict(n_found=int(len(fr)), n_false=n_false,
+                false_fraction=n_false / len(fr) if len(fr) else 0.0)

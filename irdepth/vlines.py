@@ -29,7 +29,17 @@ filters with the same compiled kernels — the two paths give the same segments)
    divided by its envelopes, (I − D)/(E − D) (:func:`stripe_envelopes`: the closing and the
    opening of each row by one stripe period, inside the silhouette, averaged over 1.25
    periods), where the pattern holds both envelopes around the edge (``envelope_guard``);
-   threshold and strength stay the frame's own. With the true envelopes (rendered without the
+   threshold and strength stay the frame's own. Next to a region without the pattern inside
+   the silhouette — the subject's cast shadow beside a limb that the stripe light grazes, the
+   wall's shadow beside the outline — the envelopes collapse on that side, and the default
+   rule (``envelope_guard_rule="all"``) falls back to the plain gradient, whose peak the
+   shading there tilts by 0.5–1 px; ``"any"`` keeps the normalised peak while the envelopes
+   hold at least one pixel of the edge's support (the collapsed side is 0 in the normalised
+   frame: a response that does not use that side). On ``walk`` (30 frames, 640×480) it
+   raises the recall below from 0.922 to 0.927 (objects 0.928 → 0.932) and lowers the found
+   pixels with no true edge within 0.5 px from 21.1 % to 20.4 % (7.6 % → 7.5 %), but the
+   identification downstream makes more gross errors with it (objects 0.36 % → 0.47 % of
+   the identified line pixels, walk 2.70 % → 2.78 %), so it is not the default. With the true envelopes (rendered without the
    stripes) the recall of the edge pixels on ``walk`` would be 0.957 instead of 0.921; the
    estimated ones give 0.930.
 4. **Polarity**: the sign of the gradient (+1 dark→bright read left to right).
@@ -109,7 +119,7 @@ from irdepth.hline import HEIGHT_PX, band_gap_px, band_mask, check_mask, to_floa
 from irdepth.types import HLine, VLines
 
 __all__ = ["edge_pixels", "stripe_envelopes", "link_edges", "detect_vlines", "pattern_support",
-           "SUBPIXEL_METHODS"]
+           "SUBPIXEL_METHODS", "ENVELOPE_GUARD_RULES"]
 
 _ROWS_121 = np.array([[0.25], [0.5], [0.25]], np.float32)
 
@@ -280,7 +290,7 @@ ENVELOPE_FLOOR_DN = 2.0
 
 def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "gaussian",
                 silhouette=None, normalize: bool = True, period_px: float = STRENGTH_WINDOW_PX,
-                envelope_guard: float = 0.25):
+                envelope_guard: float = 0.25, envelope_guard_rule: str = "all"):
     """Edge pixels of one frame: thinned horizontal-gradient maxima with sub-pixel column.
 
     Parameters
@@ -308,6 +318,12 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
         around the edge (default 0.25). Where the pattern is not periodic within a period
         there (a single step, a dark region or a stripe wider than the period next to the
         edge) they collapse onto the frame, and the plain gradient is used.
+    envelope_guard_rule : {"all", "any"}, keyword-only
+        ``"all"`` (the default): the least closing less opening of the four pixels must pass the
+        guard, against the range of all four; ``"any"``: the largest of those of them inside
+        ``silhouette``, against the range of those inside (outside it there are no envelopes,
+        and a side where they collapse — a shadow without the pattern — is 0 in the
+        normalised frame). See the module notes, step 3.
 
     Returns
     -------
@@ -328,6 +344,7 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     H, W = img.shape
     ins = None if silhouette is None else check_mask(silhouette, "silhouette", (H, W))
     guard = _check_guard(envelope_guard)
+    any_rule = _check_guard_rule(envelope_guard_rule)
     # Horizontal gradient: [1, 2, 1]/4 across rows, then the difference of neighbouring columns,
     # which sits between them (column c + ½). Its support is two columns, not three as a
     # central difference's: an edge next to the subject's outline is less pulled by it.
@@ -347,10 +364,20 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
         # Where the envelopes hold the edge: the closing less the opening, before their
         # averaging, over the four pixels c − 1 … c + 2 against the frame's range there (a
         # dark region wider than a period next to the edge has no bright envelope).
-        win = np.lib.stride_tricks.sliding_window_view(sm, 4, axis=1)  # (H, W − 3)
-        rng = win.max(axis=2) - win.min(axis=2)
-        lo = np.lib.stride_tricks.sliding_window_view(span, 4, axis=1).min(axis=2)
-        valid[:, 1:-1] = lo >= guard * rng
+        win4 = lambda a: np.lib.stride_tricks.sliding_window_view(a, 4, axis=1)  # (H, W − 3)
+        if any_rule:
+            # The inside pixels only: the largest span against their range.
+            isin = m > 0
+            vmax = win4(np.where(isin, sm, -np.inf)).max(axis=2)
+            vmin = win4(np.where(isin, sm, np.inf)).min(axis=2)
+            lo = win4(np.where(isin, span, -np.inf)).max(axis=2)
+            with np.errstate(invalid="ignore"):
+                valid[:, 1:-1] = (vmax >= vmin) & (lo >= guard * (vmax - vmin))
+        else:
+            win = win4(sm)
+            rng = win.max(axis=2) - win.min(axis=2)
+            lo = win4(span).min(axis=2)
+            valid[:, 1:-1] = lo >= guard * rng
         # A tie of the frame's gradient with a neighbour is a run (below): plain gradient.
         valid[:, 1:-1] &= (g[:, 1:-1] != g[:, :-2]) & (g[:, 1:-1] != g[:, 2:])
     # Non-maximum suppression along the row, mirror-symmetric: a peak is a run c..e of equal
@@ -414,13 +441,26 @@ def _check_guard(v) -> float:
     return float(v)
 
 
+ENVELOPE_GUARD_RULES = ("all", "any")
+"""Rules of the envelope guard (see :func:`edge_pixels`)."""
+
+
+def _check_guard_rule(rule) -> bool:
+    """True for the ``"any"`` rule."""
+    if rule not in ENVELOPE_GUARD_RULES:
+        raise InputError(f"envelope_guard_rule must be one of {', '.join(ENVELOPE_GUARD_RULES)}, "
+                         f"got {rule!r}")
+    return rule == "any"
+
+
 @numba.njit(cache=True, nogil=True)
 def _edge_kernel(img, threshold, gaussian, inside, bright, dark, span, normalize, guard,
-                 floor_dn):
+                 floor_dn, any_rule):
     """:func:`edge_pixels` in one pass, keeping only pixels whose rounded column is ``inside``.
 
     ``inside`` is an (H, W) uint8 image; ``bright``, ``dark`` and ``span`` the envelopes
-    (:func:`_envelopes`, used when ``normalize``). Returns rows, cols_px, polarity, strength
+    (:func:`_envelopes`, used when ``normalize``); ``any_rule``: the guard's ``"any"`` rule.
+    Returns rows, cols_px, polarity, strength
     in row-major order (sorted by row, then column).
     """
     H, W = img.shape
@@ -462,10 +502,23 @@ def _edge_kernel(img, threshold, gaussian, inside, bright, dark, span, normalize
             if normalize and g[c] != g[c - 1] and g[c] != g[c + 1]:
                 # The envelopes hold the edge: the closing less the opening over the four
                 # pixels c − 1 … c + 2 against the frame's range there.
-                lo = min(min(span[r, c - 1], span[r, c]), min(span[r, c + 1], span[r, c + 2]))
-                vmax = max(max(sm[c - 1], sm[c]), max(sm[c + 1], sm[c + 2]))
-                vmin = min(min(sm[c - 1], sm[c]), min(sm[c + 1], sm[c + 2]))
-                use = lo >= guard * (vmax - vmin)
+                if any_rule:
+                    # Only the inside pixels: the largest span against their range.
+                    lo = np.float32(-np.inf)
+                    vmax = np.float32(-np.inf)
+                    vmin = np.float32(np.inf)
+                    for k in range(c - 1, c + 3):
+                        if inside[r, k]:
+                            lo = max(lo, span[r, k])
+                            vmax = max(vmax, sm[k])
+                            vmin = min(vmin, sm[k])
+                    use = vmax >= vmin and lo >= guard * (vmax - vmin)
+                else:
+                    lo = min(min(span[r, c - 1], span[r, c]),
+                             min(span[r, c + 1], span[r, c + 2]))
+                    vmax = max(max(sm[c - 1], sm[c]), max(sm[c + 1], sm[c + 2]))
+                    vmin = min(min(sm[c - 1], sm[c]), min(sm[c + 1], sm[c + 2]))
+                    use = lo >= guard * (vmax - vmin)
             if use:
                 # The peak on the normalised gradient, in the frame's sign.
                 s = 1.0 if g[c] > 0 else -1.0
@@ -1206,6 +1259,7 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
                   min_piece_px: int = 3, min_relative_strength: float = 0.2,
                   strength_window_px: int = STRENGTH_WINDOW_PX, normalize: bool = True,
                   period_px: float | None = None, envelope_guard: float = 0.25,
+                  envelope_guard_rule: str = "all",
                   min_pattern_support: float = 0.2, pattern_tol: float = 0.15,
                   pattern_ratio: float = 0.7, pattern_max_gap: float = 1.0) -> VLines:
     """V-line segments of one IR frame, clipped to its silhouette.
@@ -1219,8 +1273,8 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
     hline : HLine, optional, keyword-only
         The frame's H-line; its band (``band_height_px`` plus 2 px each side) is where gaps of
         up to ``band_gap_rows`` are bridged.
-    threshold, subpixel, normalize, envelope_guard : keyword-only
-        See :func:`edge_pixels` (defaults 3 DN/px, ``"gaussian"``, True, 0.25).
+    threshold, subpixel, normalize, envelope_guard, envelope_guard_rule : keyword-only
+        See :func:`edge_pixels` (defaults 3 DN/px, ``"gaussian"``, True, 0.25, ``"all"``).
     period_px : float, optional, keyword-only
         Stripe period of the envelopes (:func:`stripe_envelopes`), pixels; None (the default):
         ``strength_window_px``, which is one stripe period too (the pipeline sets it from the
@@ -1276,6 +1330,7 @@ keyword-only
                      max_jump_px, split_noise_z, max_strength_step, outline_px, min_piece_px)
     weak = _weak_args(min_relative_strength, strength_window_px)
     guard = _check_guard(envelope_guard)
+    any_rule = _check_guard_rule(envelope_guard_rule)
     per = float(strength_window_px if period_px is None else period_px)
     if not (math.isfinite(per) and per >= 2):
         raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
@@ -1287,7 +1342,7 @@ keyword-only
         E = D = span = np.zeros((1, 1), np.float32)
     r, c, p, st = _edge_kernel(img, np.float32(threshold), subpixel == "gaussian", ins, E, D,
                                span, bool(normalize), np.float32(guard),
-                               np.float32(ENVELOPE_FLOOR_DN))
+                               np.float32(ENVELOPE_FLOOR_DN), any_rule)
     return _link(r, c, p, st.astype(np.float64), ins, band, H, link_px, start_link_px,
                  max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px,
                  split=sp, weak=weak, pattern=pat)
