@@ -371,6 +371,32 @@ class IdentifyConfig:
     line's (shifted) pixels."""
     motion_min_rows: int = 5
     """Shortest line identified this way, rows."""
+    motion_search_px: int = 12
+    """Where the silhouette's shift does not carry a line — a limb that moves across the
+    subject's own body, inside the silhouette, where the outline says nothing of its motion —
+    the line's own shift is searched too: every shift within this many pixels of the
+    silhouette's, in steps of ``motion_search_step_px``, each voted on as above; the shift whose
+    plane fits most pixels wins if it passes the fit and cover tests, and the line takes its
+    plane if no other shift's best plane is a rival (``motion_search_ambiguity``). 0: no search.
+    On a smooth surface nearby shifts read nearby depths and vote for the same plane; a limb
+    that slid sideways reads its own depth of the neighbouring frame at its own shift and
+    another surface's elsewhere, which fits no plane of the line as well. Measured
+    (identification on the detected features of 2 s captures, 640×480; identified / gross /
+    identified and not gross; without → with, search ±12 px): walk 0.851 / 2.70 % / 0.828 →
+    0.888 / 2.89 % / 0.862, light on the left 0.792 / 2.59 % / 0.772 → 0.835 / 2.65 % / 0.813,
+    objects 0.963 / 0.38 % / 0.960 → 0.967 / 0.52 % / 0.962, running 0.571 / 3.54 % / 0.551 →
+    0.751 / 4.13 % / 0.720, punching 0.752 / 5.52 % / 0.711 → 0.787 / 8.08 % / 0.723. ±20 px:
+    walk gross 4.3 %; ±8 px: walk 0.860, running 0.709 identified and not gross."""
+    motion_search_step_px: int = 2
+    """Step of the searched shifts, pixels (3: walk 0.852 identified and not gross)."""
+    motion_search_ambiguity: float = 0.6
+    """A searched plane is refused where another shift's best plane fits at least this fraction
+    as many pixels."""
+    motion_search_min_rows: int = 20
+    """Shortest line whose shift is searched, rows (a short piece finds a fitting shift by
+    chance: of the searched verdicts on the walk, lines under 10 rows were right 31 % of the
+    time, lines of 20 rows or more 83 %; 0: walk 0.867 identified and not gross, objects gross
+    0.78 %; 30: 0.848, 0.44 %)."""
     motion_max_gap: float = 2.2
     """Depth is interpolated along a row between identified line pixels at most this many
     spacings apart (both polarities: two such pixels are about half a spacing apart)."""
@@ -427,9 +453,12 @@ class IdentifyConfig:
         if len(self.method_confidence) != len(METHOD_NAMES):
             fail("method_confidence", f"expected {len(METHOD_NAMES)} factors")
         for name in ("cat_min_support", "cat_buffer", "cat_max_planes", "strip_min_columns",
-                     "sweep_refit_every", "sweep_max_samples", "solve_every"):
+                     "sweep_refit_every", "sweep_max_samples", "solve_every",
+                     "motion_search_step_px"):
             if getattr(self, name) < 1:
                 fail(name, "must be at least 1")
+        if self.motion_search_ambiguity > 1:
+            fail("motion_search_ambiguity", "must be at most 1")
 
 
 @dataclass
@@ -1215,6 +1244,16 @@ def _no_split(parent: np.ndarray, child: np.ndarray, score: np.ndarray, rmin: np
 # The identifier
 # ----------------------------------------------------------------------------------------------
 
+def _search_offsets(cfg: "IdentifyConfig") -> np.ndarray:
+    """The searched shifts of the motion step besides the silhouette's, nearest first (negative
+    before positive at one distance): the order ties are resolved in."""
+    m, st = int(cfg.motion_search_px), int(cfg.motion_search_step_px)
+    if m <= 0:
+        return np.zeros(0, np.int64)
+    d = np.arange(st, m + 1, st, dtype=np.int64)
+    return np.stack([-d, d], axis=1).ravel()
+
+
 class Identifier:
     """Streaming identification of V-lines over a bounded window of frames.
 
@@ -1837,6 +1876,48 @@ class Identifier:
         kb = best[np.argmin(np.abs(k[best] - smax))]
         return int(smax - kb)
 
+    def _motion_vote(self, ref, rows, cols, vx, line, pos, step, planes, n_pos, pa_pos, pa_neg,
+                     L: int):
+        """One neighbour's vote for the candidate pixels (rows, cols already shifted; their
+        ``line``): per line the plane with most hits (ties: the lower index), its hits, the
+        pixels with the neighbour's depth, and the largest hops of the hits' reference pixels
+        (-1 / 0 where none)."""
+        cfg = self.cfg
+        sx = self.rig.sx_m
+        zr, hr = self._depth_at(ref, rows, cols, cfg.motion_max_gap * self.spacing_px)
+        have = np.isfinite(zr)
+        cover = np.bincount(line, have, minlength=L)
+        # The plane whose depth is nearest the neighbour's at each pixel.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a_ref = sx / zr - vx
+        k = np.full(len(rows), -1, np.int64)
+        for sel, pa, off in ((pos, pa_pos, 0), (~pos, pa_neg, n_pos)):
+            if len(pa) == 0:
+                continue
+            j = np.clip(np.searchsorted(pa, a_ref[sel]), 1, max(len(pa) - 1, 1))
+            j0 = np.clip(j - 1, 0, len(pa) - 1)
+            pick = np.where(np.abs(pa[j0] - a_ref[sel]) <= np.abs(pa[j] - a_ref[sel]) if len(pa) > 1
+                            else True, j0, np.minimum(j, len(pa) - 1))
+            k[sel] = pick + off
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zk = sx / (vx + planes[np.maximum(k, 0)])
+            tol = cfg.motion_tol * zr * zr * step / abs(sx)
+            hit = have & (k >= 0) & (np.abs(zk - zr) < tol)
+        best = np.full(L, -1, np.int64)
+        bcnt = np.zeros(L, np.int64)
+        hmax = np.zeros(L, np.int64)
+        if hit.any():
+            key = line[hit] * len(planes) + k[hit]
+            uk, cnt = np.unique(key, return_counts=True)
+            ul, up = uk // len(planes), uk % len(planes)
+            o = np.lexsort((-cnt, ul))
+            first = np.ones(len(o), bool)
+            first[1:] = ul[o][1:] != ul[o][:-1]
+            best[ul[o][first]] = up[o][first]
+            bcnt[ul[o][first]] = cnt[o][first]
+            np.maximum.at(hmax, line[hit], hr[hit])
+        return best, bcnt, cover, hmax
+
     def _motion(self, f: _Frame, nbrs: list[_Frame]) -> None:
         """Identify the unidentified lines of ``f`` from the depth of the neighbouring frames
         ``nbrs`` (``motion``): for each neighbour with depth known at enough of the line's
@@ -1896,7 +1977,8 @@ class Identifier:
                                     sh, *ref, float(cfg.motion_max_gap * sp), pa_pos, pa_neg,
                                     float(sx), float(st[1]), float(st[-1]), float(cfg.motion_tol),
                                     float(cfg.motion_min_fit), float(cfg.motion_min_cover), verdict,
-                                    hop)
+                                    hop, _search_offsets(cfg), int(cfg.motion_search_min_rows),
+                                    float(cfg.motion_search_ambiguity))
                 continue
             for l in np.flatnonzero(cand & ~have_sh):
                 i0, i1 = f.l_start[l], f.l_start[l + 1]
@@ -1904,41 +1986,37 @@ class Identifier:
                 sh[l] = self._silhouette_shift(f, g, int(f.p_row[i0]), int(f.p_row[i1 - 1]),
                                                int(np.floor(c.min())), int(np.ceil(c.max())))
                 have_sh[l] = True
-            zr, hr = self._depth_at(ref, rows, cols - sh[line], cfg.motion_max_gap * sp)
-            have = np.isfinite(zr)
-            cover = np.bincount(line, have, minlength=L)
-            # The plane whose depth is nearest the neighbour's at each pixel.
-            with np.errstate(divide="ignore", invalid="ignore"):
-                a_ref = sx / zr - vx
-            k = np.full(len(pix), -1, np.int64)
-            for sel, pa, off in ((pos, pa_pos, 0), (~pos, pa_neg, len(pa_pos))):
-                if len(pa) == 0:
-                    continue
-                j = np.clip(np.searchsorted(pa, a_ref[sel]), 1, max(len(pa) - 1, 1))
-                j0 = np.clip(j - 1, 0, len(pa) - 1)
-                pick = np.where(np.abs(pa[j0] - a_ref[sel]) <= np.abs(pa[j] - a_ref[sel]) if len(pa) > 1
-                                else True, j0, np.minimum(j, len(pa) - 1))
-                k[sel] = pick + off
-            with np.errstate(divide="ignore", invalid="ignore"):
-                zk = sx / (vx + planes[np.maximum(k, 0)])
-                tol = cfg.motion_tol * zr * zr * step / abs(sx)
-                hit = have & (k >= 0) & (np.abs(zk - zr) < tol)
-            if not hit.any():
-                continue
-            key = line[hit] * len(planes) + k[hit]
-            uk, cnt = np.unique(key, return_counts=True)
-            ul, up = uk // len(planes), uk % len(planes)
-            o = np.lexsort((-cnt, ul))
-            first = np.ones(len(o), bool)
-            first[1:] = ul[o][1:] != ul[o][:-1]
-            bl, bp, bc = ul[o][first], up[o][first], cnt[o][first]
-            ok = ((bc > cfg.motion_min_fit * n[bl]) & (cover[bl] >= np.maximum(3, cfg.motion_min_cover * n[bl])))
-            bl, bp = bl[ok], bp[ok]
+            b0, c0, cov0, h0 = self._motion_vote(ref, rows, cols - sh[line], vx, line, pos, step,
+                                                 planes, len(pa_pos), pa_pos, pa_neg, L)
+            need_cov = np.maximum(3, cfg.motion_min_cover * n)
+            ok0 = (b0 >= 0) & (c0 > cfg.motion_min_fit * n) & (cov0 >= need_cov)
+            bl, bp = np.flatnonzero(ok0), b0[ok0]
             prev = verdict[bl]
             verdict[bl] = np.where(prev == -1, bp, np.where(prev == bp, bp, -2))
-            hmax = np.zeros(L, np.int64)
-            np.maximum.at(hmax, line[hit], hr[hit])
-            hop[bl] = np.maximum(hop[bl], hmax[bl] + 1)
+            hop[bl] = np.maximum(hop[bl], h0[bl] + 1)
+            srch = cand & ~ok0 & (f.l_n >= cfg.motion_search_min_rows)
+            offs = _search_offsets(cfg)
+            if len(offs) == 0 or not srch.any():
+                continue
+            best_p = np.full(L, -1, np.int64)
+            best_c = np.zeros(L, np.int64)
+            best_h = np.zeros(L, np.int64)
+            votes = [(b0, c0, cov0)]
+            for o in offs:
+                bo, co, covo, ho = self._motion_vote(ref, rows, cols - sh[line] - o, vx, line, pos, step,
+                                                     planes, len(pa_pos), pa_pos, pa_neg, L)
+                votes.append((bo, co, covo))
+                up = (bo >= 0) & (co > cfg.motion_min_fit * n) & (covo >= need_cov) & (co > best_c)
+                best_p[up], best_c[up], best_h[up] = bo[up], co[up], ho[up]
+            rival = np.zeros(L, np.int64)
+            for bo, co, covo in votes:
+                r_ = (bo >= 0) & (covo >= need_cov) & (bo != best_p)
+                rival[r_] = np.maximum(rival[r_], co[r_])
+            acc = srch & (best_p >= 0) & (rival < cfg.motion_search_ambiguity * best_c)
+            bl, bp = np.flatnonzero(acc), best_p[acc]
+            prev = verdict[bl]
+            verdict[bl] = np.where(prev == -1, bp, np.where(prev == bp, bp, -2))
+            hop[bl] = np.maximum(hop[bl], best_h[bl] + 1)
         lines = np.flatnonzero(verdict >= 0)
         if len(lines) == 0:
             return
@@ -2971,92 +3049,148 @@ def _depth_rows_kernel(line_o, vx_o, row_o, col_o, alpha, hops, sx):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _motion_span(lines, l_start, p_col, sh, off, c_max, max_gap):
+    """The key span :meth:`Identifier._depth_at` uses for the shifted columns (p_col − sh) − off
+    of the candidate ``lines``."""
+    qmax = 0.0                                   # the shifted columns' max(initial=0.0)
+    for l in lines:
+        for i in range(l_start[l], l_start[l + 1]):
+            x = p_col[i] - sh[l] - off
+            if x > qmax:
+                qmax = x
+    top = qmax if qmax > c_max else c_max        # Python's max(c_max, cols_max)
+    return top + 2.0 * max_gap + 10.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _motion_vote1(l, shift, extra, span, l_start, p_row, p_col, p_vx, l_pol, r, c, z, h, row_start,
+                  max_gap, pa_pos, pa_neg, sx, step_pos, step_neg, tol_k, cnt):
+    """Line ``l``'s vote at column shift ``shift`` + ``extra`` (see :func:`_motion_vote_kernel`;
+    the column is (p_col − shift) − extra, as the NumPy code rounds it): the plane
+    with most hits (ties: the lower index; −1 without hits), its hits, the pixels with the
+    neighbour's depth, the largest hops of the hits' reference pixels. ``cnt`` is zero on entry
+    and left zero."""
+    n_rows = len(row_start) - 1
+    n_pos = len(pa_pos)
+    pos = l_pol[l] > 0
+    pa = pa_pos if pos else pa_neg
+    off = 0 if pos else n_pos
+    step = step_pos if pos else step_neg
+    npa = len(pa)
+    abs_sx = np.abs(sx)
+    cover = 0
+    nhit = 0
+    hmax = 0
+    for i in range(l_start[l], l_start[l + 1]):
+        row = p_row[i]
+        if row < 0 or row >= n_rows:
+            continue
+        col = p_col[i] - shift - extra
+        key = row * span + col
+        lo, hi = row_start[row], row_start[row + 1]
+        e = hi
+        while lo < hi:                       # the first key >= key in the row
+            mid = (lo + hi) >> 1
+            if r[mid] * span + c[mid] < key:
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo <= row_start[row] or lo >= e:
+            continue
+        j0, j1 = lo - 1, lo
+        dc = c[j1] - c[j0]
+        if not dc <= max_gap:
+            continue
+        t = (col - c[j0]) / max(dc, 1e-9)
+        zr = z[j0] + t * (z[j1] - z[j0])
+        if not np.isfinite(zr):
+            continue
+        cover += 1
+        if npa == 0:
+            continue
+        a_ref = sx / zr - p_vx[i]
+        jj = min(max(_search_left(pa, a_ref), 1), max(npa - 1, 1))
+        jj0 = min(max(jj - 1, 0), npa - 1)
+        pick = jj0
+        if npa > 1 and not np.abs(pa[jj0] - a_ref) <= np.abs(pa[jj] - a_ref):
+            pick = min(jj, npa - 1)
+        zk = sx / (p_vx[i] + pa[pick])
+        tol = tol_k * zr * zr * step / abs_sx
+        if np.abs(zk - zr) < tol:
+            cnt[pick + off] += 1
+            nhit += 1
+            hr = max(h[j0], h[j1])
+            if hr > hmax:
+                hmax = hr
+    if nhit == 0:
+        return -1, 0, cover, hmax
+    best, bc = -1, 0
+    for k in range(off, off + npa):          # the most hits, ties to the lower index
+        if cnt[k] > bc:
+            best, bc = k, cnt[k]
+        cnt[k] = 0
+    return best, bc, cover, hmax
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c, z, h,
                         row_start, c_max, max_gap, pa_pos, pa_neg, sx, step_pos, step_neg, tol_k,
-                        min_fit, min_cover, verdict, hop):
+                        min_fit, min_cover, verdict, hop, offs, min_rows, ambiguity):
     """One neighbour's vote of :meth:`Identifier._motion` for the candidate ``lines``: each
     pixel's depth interpolated in the neighbour's rows (r, c, z, h, row_start, c_max:
     :meth:`_depth_rows`) after the line's shift ``sh``, the nearest trusted plane of the line's
     polarity, the hits within the tolerance; the plane with most hits (ties: the lower index,
     positive planes first) if it passes the fit and cover tests updates ``verdict`` and ``hop``
-    in place. The same operations as the NumPy code, pixel by pixel; the search for the pixel's
-    key r·span + c runs in its row only, which finds the same pair of pixels of the row (keys
-    rise with the row, then the column), and none where the NumPy code finds none in the row."""
-    qmax = 0.0                                   # the shifted columns' max(initial=0.0)
+    in place. A line that does not pass, of at least ``min_rows`` rows, is voted on again at
+    the shifts sh + ``offs`` (``motion_search_px``): the first shift of most hits that passes
+    wins unless another shift's best plane (the silhouette's included) has at least
+    ``ambiguity`` times its hits. The same operations as the NumPy code, pixel by pixel; the
+    search for the pixel's key r·span + c runs in its row only, which finds the same pair of
+    pixels of the row (keys rise with the row, then the column), and none where the NumPy code
+    finds none in the row."""
+    cnt = np.zeros(len(pa_pos) + len(pa_neg), np.int64)
+    span0 = _motion_span(lines, l_start, p_col, sh, 0, c_max, max_gap)
+    n_off = len(offs)
+    spans = np.empty(n_off)
+    for j in range(n_off):
+        spans[j] = _motion_span(lines, l_start, p_col, sh, offs[j], c_max, max_gap)
+    ob = np.empty(n_off + 1, np.int64)
+    oc = np.empty(n_off + 1, np.int64)
+    ov = np.empty(n_off + 1, np.int64)
     for l in lines:
-        for i in range(l_start[l], l_start[l + 1]):
-            x = p_col[i] - sh[l]
-            if x > qmax:
-                qmax = x
-    top = qmax if qmax > c_max else c_max        # Python's max(c_max, cols_max)
-    span = top + 2.0 * max_gap + 10.0
-    n_rows = len(row_start) - 1
-    n_pos = len(pa_pos)
-    cnt = np.zeros(n_pos + len(pa_neg), np.int64)
-    abs_sx = np.abs(sx)
-    for l in lines:
-        pos = l_pol[l] > 0
-        pa = pa_pos if pos else pa_neg
-        off = 0 if pos else n_pos
-        step = step_pos if pos else step_neg
-        npa = len(pa)
-        cover = 0
-        nhit = 0
-        hmax = 0
-        for i in range(l_start[l], l_start[l + 1]):
-            row = p_row[i]
-            if row < 0 or row >= n_rows:
-                continue
-            col = p_col[i] - sh[l]
-            key = row * span + col
-            lo, hi = row_start[row], row_start[row + 1]
-            e = hi
-            while lo < hi:                       # the first key >= key in the row
-                mid = (lo + hi) >> 1
-                if r[mid] * span + c[mid] < key:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            if lo <= row_start[row] or lo >= e:
-                continue
-            j0, j1 = lo - 1, lo
-            dc = c[j1] - c[j0]
-            if not dc <= max_gap:
-                continue
-            t = (col - c[j0]) / max(dc, 1e-9)
-            zr = z[j0] + t * (z[j1] - z[j0])
-            if not np.isfinite(zr):
-                continue
-            cover += 1
-            if npa == 0:
-                continue
-            a_ref = sx / zr - p_vx[i]
-            jj = min(max(_search_left(pa, a_ref), 1), max(npa - 1, 1))
-            jj0 = min(max(jj - 1, 0), npa - 1)
-            pick = jj0
-            if npa > 1 and not np.abs(pa[jj0] - a_ref) <= np.abs(pa[jj] - a_ref):
-                pick = min(jj, npa - 1)
-            zk = sx / (p_vx[i] + pa[pick])
-            tol = tol_k * zr * zr * step / abs_sx
-            if np.abs(zk - zr) < tol:
-                cnt[pick + off] += 1
-                nhit += 1
-                hr = max(h[j0], h[j1])
-                if hr > hmax:
-                    hmax = hr
-        if nhit == 0:
-            continue
-        best, bc = -1, 0
-        for k in range(off, off + npa):          # the most hits, ties to the lower index
-            if cnt[k] > bc:
-                best, bc = k, cnt[k]
-            cnt[k] = 0
         nl = float(l_n[l])
-        if bc > min_fit * nl and cover >= max(3.0, min_cover * nl):
+        need = max(3.0, min_cover * nl)
+        best, bc, cover, hmax = _motion_vote1(l, sh[l], 0, span0, l_start, p_row, p_col, p_vx,
+                                              l_pol, r, c, z, h, row_start, max_gap, pa_pos,
+                                              pa_neg, sx, step_pos, step_neg, tol_k, cnt)
+        if best >= 0 and bc > min_fit * nl and cover >= need:
             prev = verdict[l]
             verdict[l] = best if (prev == -1 or prev == best) else -2
             if hmax + 1 > hop[l]:
                 hop[l] = hmax + 1
+            continue
+        if n_off == 0 or l_n[l] < min_rows:
+            continue
+        ob[0], oc[0], ov[0] = best, bc, cover
+        sb, sc, shm = -1, 0, 0
+        for j in range(n_off):
+            b2, c2, v2, h2 = _motion_vote1(l, sh[l], offs[j], spans[j], l_start, p_row, p_col, p_vx, l_pol, r, c, z,
+                                           h, row_start, max_gap, pa_pos, pa_neg, sx, step_pos,
+                                           step_neg, tol_k, cnt)
+            ob[j + 1], oc[j + 1], ov[j + 1] = b2, c2, v2
+            if b2 >= 0 and c2 > min_fit * nl and v2 >= need and c2 > sc:
+                sb, sc, shm = b2, c2, h2
+        if sb < 0:
+            continue
+        rival = 0
+        for j in range(n_off + 1):
+            if ob[j] >= 0 and ov[j] >= need and ob[j] != sb and oc[j] > rival:
+                rival = oc[j]
+        if rival < ambiguity * sc:
+            prev = verdict[l]
+            verdict[l] = sb if (prev == -1 or prev == sb) else -2
+            if shm + 1 > hop[l]:
+                hop[l] = shm + 1
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
