@@ -22,11 +22,15 @@ from irdepth.sim.simulate import simulate
 
 W, H = 640, 480
 N_FRAMES = 16
-# Measured (seed 0): identified and not gross 0.336 → 0.487, gross pixels 1.33 % → 1.72 % of the
-# foreground line pixels.
+# Measured (seed 0): identified and not gross 0.336 → 0.487 (0.684 with the search below), gross
+# pixels 1.33 % → 1.72 % (2.88 %) of the foreground line pixels.
 GOAL_GAIN = 0.10          # identified-and-not-gross fraction gained, at least
 GOAL_GROSS_RATIO = 0.25   # gross pixels added per correct pixel added, at most
 GOAL_GROSS = 0.05         # gross fraction of the identified pixels with the step, at most
+# The search of a line's own shift on top (measured, seed 0): identified and not gross 0.500 →
+# 0.684, gross pixels 1.70 % → 2.88 % of the foreground line pixels.
+SEARCH_GAIN = 0.10        # identified-and-not-gross fraction gained by the search, at least
+SEARCH_GROSS_RATIO = 0.15 # gross pixels added per correct pixel added by it, at most
 
 
 @pytest.fixture(scope="module")
@@ -104,3 +108,23 @@ def test_motion_config_errors():
         IdentifyConfig(motion_tol=-0.1)
     with pytest.raises(InputError, match="motion_max_shift_px"):
         IdentifyConfig(motion_max_shift_px=float("nan"))
+
+
+def test_motion_search_gains_where_the_silhouette_shift_does_not_carry(run):
+    """The search of a line's own shift (``motion_search_px``) on the run: more correct pixels
+    than the silhouette's shift alone, few gross ones per pixel gained."""
+    rec, feats = run
+    c0, g0, _ = _figures(rec, identify_sequence(rec.rig, feats, IdentifyConfig(motion_search_px=0)))
+    c1, g1, met = _figures(rec, identify_sequence(rec.rig, feats, IdentifyConfig()))
+    assert c1 - c0 >= SEARCH_GAIN, (c0, c1)
+    assert g1 - g0 <= SEARCH_GROSS_RATIO * (c1 - c0), (g0, g1, c0, c1)
+    assert met["gross_fraction"] <= GOAL_GROSS, met
+
+
+def test_motion_search_config_errors():
+    with pytest.raises(InputError, match="motion_search_step_px"):
+        IdentifyConfig(motion_search_step_px=0)
+    with pytest.raises(InputError, match="motion_search_ambiguity"):
+        IdentifyConfig(motion_search_ambiguity=1.5)
+    with pytest.raises(InputError, match="motion_search_px"):
+        IdentifyConfig(motion_search_px=-4)
