@@ -342,8 +342,10 @@ class IdentifyConfig:
     identified and not gross): walk 0.809 / 2.35 % / 0.790 → 0.851 / 2.70 % / 0.828, light on
     the left 0.744 / 2.48 % / 0.726 → 0.792 / 2.59 % / 0.772, objects 0.962 / 0.34 % / 0.958 →
     0.963 / 0.38 % / 0.960, running 0.474 / 3.37 % / 0.458 → 0.571 / 3.54 % / 0.551; occlude
-    (4 s) 0.890 / 1.59 % → 0.908 / 1.68 %; dense p90 of the walk 37 → 32 mm. Cost: about 50 ms
-    per IR frame offline (the pass runs on every solve of the window), NumPy only."""
+    (4 s) 0.890 / 1.59 % → 0.908 / 1.68 %; dense p90 of the walk 37 → 32 mm. The pass runs on
+    every solve of the window, compiled (``_shift_kernel``, ``_motion_vote_kernel``): about 6 ms
+    of CPU per IR frame offline on a 300-frame walk with ``motion_search_px`` (identification
+    12.6 ms, 7 ms without the step)."""
     motion_causal: bool = False
     """The motion step in causal mode too. Off by default: with only the past to check it, a
     wrong plane it picks is tracked on and never corrected. Measured (causal, detected
