@@ -1876,6 +1876,8 @@ class Identifier:
         k = np.arange(len(cost))
         best = np.flatnonzero(cost <= cost.min() + 1e-6)
         kb = best[np.argmin(np.abs(k[best] - smax))]
+        if kb != smax and (2 * smax - kb) in best:
+            kb = smax                                # +s and −s tie: no side preferred, no shift
         return int(smax - kb)
 
     def _motion_vote(self, ref, rows, cols, vx, line, pos, step, planes, n_pos, pa_pos, pa_neg,
@@ -1908,6 +1910,7 @@ class Identifier:
         best = np.full(L, -1, np.int64)
         bcnt = np.zeros(L, np.int64)
         hmax = np.zeros(L, np.int64)
+        tie = np.zeros(L, bool)
         if hit.any():
             key = line[hit] * len(planes) + k[hit]
             uk, cnt = np.unique(key, return_counts=True)
@@ -1917,8 +1920,13 @@ class Identifier:
             first[1:] = ul[o][1:] != ul[o][:-1]
             best[ul[o][first]] = up[o][first]
             bcnt[ul[o][first]] = cnt[o][first]
+            # Another plane with as many hits: the winner is one side's choice only.
+            second = np.flatnonzero(~first)
+            sec = second[np.r_[True, ul[o][second][1:] != ul[o][second][:-1]]] if len(second) else second
+            ls = ul[o][sec]
+            tie[ls] = cnt[o][sec] == bcnt[ls]
             np.maximum.at(hmax, line[hit], hr[hit])
-        return best, bcnt, cover, hmax
+        return best, bcnt, cover, hmax, tie
 
     def _motion(self, f: _Frame, nbrs: list[_Frame]) -> None:
         """Identify the unidentified lines of ``f`` from the depth of the neighbouring frames
@@ -1944,12 +1952,16 @@ class Identifier:
             f.motion_shift = {}
         sx = self.rig.sx_m
         L = f.n_lines
+        # One plane step for both polarities in the tolerance: the step from a line to the next
+        # on its right differs between a bright and a dark stripe's width, and a mirrored
+        # capture swaps them.
+        st_m = 0.5 * (float(st[1]) + float(st[-1]))
         if not _FAST:
             pix = np.flatnonzero(cand[f.p_line])
             line = f.p_line[pix]
             rows, cols, vx = f.p_row[pix], f.p_col[pix], f.p_vx[pix]
             pos = f.l_pol[line] > 0
-            step = np.where(pos, st[1], st[-1])
+            step = np.full(len(pix), st_m)
             n = f.l_n.astype(np.float64)
         else:
             cand_lines = np.flatnonzero(cand)
@@ -1977,7 +1989,7 @@ class Identifier:
                     have_sh[need] = True
                 _motion_vote_kernel(cand_lines, f.l_start, f.p_row, f.p_col, f.p_vx, f.l_pol, f.l_n,
                                     sh, *ref, float(cfg.motion_max_gap * sp), pa_pos, pa_neg,
-                                    float(sx), float(st[1]), float(st[-1]), float(cfg.motion_tol),
+                                    float(sx), st_m, st_m, float(cfg.motion_tol),
                                     float(cfg.motion_min_fit), float(cfg.motion_min_cover), verdict,
                                     hop, _search_offsets(cfg), int(cfg.motion_search_min_rows),
                                     float(cfg.motion_search_ambiguity))
@@ -1988,7 +2000,7 @@ class Identifier:
                 sh[l] = self._silhouette_shift(f, g, int(f.p_row[i0]), int(f.p_row[i1 - 1]),
                                                int(np.floor(c.min())), int(np.ceil(c.max())))
                 have_sh[l] = True
-            b0, c0, cov0, h0 = self._motion_vote(ref, rows, cols - sh[line], vx, line, pos, step,
+            b0, c0, cov0, h0, t0 = self._motion_vote(ref, rows, cols - sh[line], vx, line, pos, step,
                                                  planes, len(pa_pos), pa_pos, pa_neg, L)
             need_cov = np.maximum(3, cfg.motion_min_cover * n)
             ok0 = (b0 >= 0) & (c0 > cfg.motion_min_fit * n) & (cov0 >= need_cov)
@@ -2003,17 +2015,24 @@ class Identifier:
             best_p = np.full(L, -1, np.int64)
             best_c = np.zeros(L, np.int64)
             best_h = np.zeros(L, np.int64)
-            votes = [(b0, c0, cov0)]
+            votes = [(b0, c0, cov0, t0)]
+            tied = []
             for o in offs:
-                bo, co, covo, ho = self._motion_vote(ref, rows, cols - sh[line] - o, vx, line, pos, step,
+                bo, co, covo, ho, to = self._motion_vote(ref, rows, cols - sh[line] - o, vx, line, pos, step,
                                                      planes, len(pa_pos), pa_pos, pa_neg, L)
-                votes.append((bo, co, covo))
+                votes.append((bo, co, covo, to))
+                tied.append((np.where((co > cfg.motion_min_fit * n) & (covo >= need_cov), bo, -1), co, ho))
                 up = (bo >= 0) & (co > cfg.motion_min_fit * n) & (covo >= need_cov) & (co > best_c)
                 best_p[up], best_c[up], best_h[up] = bo[up], co[up], ho[up]
             rival = np.zeros(L, np.int64)
-            for bo, co, covo in votes:
-                r_ = (bo >= 0) & (covo >= need_cov) & (bo != best_p)
+            for bo, co, covo, to in votes:
+                r_ = (bo >= 0) & (covo >= need_cov) & ((bo != best_p) | to)
                 rival[r_] = np.maximum(rival[r_], co[r_])
+            # Shifts tied with the winner on its plane give their largest hops too (no side
+            # preferred: a mirrored capture ties the same shifts the other way round).
+            for bo, co, ho in tied:
+                t_ = (bo >= 0) & (bo == best_p) & (co == best_c)
+                best_h[t_] = np.maximum(best_h[t_], ho[t_])
             acc = srch & (best_p >= 0) & (rival < cfg.motion_search_ambiguity * best_c)
             bl, bp = np.flatnonzero(acc), best_p[acc]
             prev = verdict[bl]
@@ -2929,8 +2948,8 @@ def _shift_kernel(f_sil, g_sil, lines, l_start, p_row, p_col, margin, smax):
     (f_sil, g_sil: the (H, W) 0/1 silhouettes). The squared difference of two 0/1 masks is
     counted exactly, row by row, from the prefix sums of g's row: Σt + Σi − 2·Σt·i, the template
     taken as its runs of ones (a row equal to the one above adds what that one added); the
-    smallest count wins, ties to the smallest shift (then the positive one), as the
-    reference's. cv2.matchTemplate's float32 sums are these counts to within 1e-13 on the
+    smallest count wins, ties to the smallest shift, and a tie of +s and −s to no shift, as
+    the reference's. cv2.matchTemplate's float32 sums are these counts to within 1e-13 on the
     captures checked (38,000 patches), far inside the reference's 1e-6 tie margin."""
     Wd = f_sil.shape[1]
     ns = 2 * smax + 1
@@ -3010,6 +3029,8 @@ def _shift_kernel(f_sil, g_sil, lines, l_start, p_row, p_col, margin, smax):
         for k in range(ns):
             if cost[k] == best and (kb < 0 or abs(k - smax) < abs(kb - smax)):
                 kb = k
+        if kb != smax and cost[2 * smax - kb] == best:
+            kb = smax                            # +s and −s tie: no side preferred, no shift
         out[q] = smax - kb
     return out
 
@@ -3125,13 +3146,17 @@ def _motion_vote1(l, shift, extra, span, l_start, p_row, p_col, p_vx, l_pol, r, 
             if hr > hmax:
                 hmax = hr
     if nhit == 0:
-        return -1, 0, cover, hmax
+        return -1, 0, cover, hmax, False
     best, bc = -1, 0
+    tie = False
     for k in range(off, off + npa):          # the most hits, ties to the lower index
         if cnt[k] > bc:
             best, bc = k, cnt[k]
+            tie = False
+        elif cnt[k] == bc and bc > 0:
+            tie = True
         cnt[k] = 0
-    return best, bc, cover, hmax
+    return best, bc, cover, hmax, tie
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -3159,10 +3184,12 @@ def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c
     ob = np.empty(n_off + 1, np.int64)
     oc = np.empty(n_off + 1, np.int64)
     ov = np.empty(n_off + 1, np.int64)
+    oh = np.zeros(n_off + 1, np.int64)
+    ot = np.zeros(n_off + 1, np.bool_)
     for l in lines:
         nl = float(l_n[l])
         need = max(3.0, min_cover * nl)
-        best, bc, cover, hmax = _motion_vote1(l, sh[l], 0, span0, l_start, p_row, p_col, p_vx,
+        best, bc, cover, hmax, tie = _motion_vote1(l, sh[l], 0, span0, l_start, p_row, p_col, p_vx,
                                               l_pol, r, c, z, h, row_start, max_gap, pa_pos,
                                               pa_neg, sx, step_pos, step_neg, tol_k, cnt)
         if best >= 0 and bc > min_fit * nl and cover >= need:
@@ -3173,20 +3200,23 @@ def _motion_vote_kernel(lines, l_start, p_row, p_col, p_vx, l_pol, l_n, sh, r, c
             continue
         if n_off == 0 or l_n[l] < min_rows:
             continue
-        ob[0], oc[0], ov[0] = best, bc, cover
+        ob[0], oc[0], ov[0], ot[0] = best, bc, cover, tie
         sb, sc, shm = -1, 0, 0
         for j in range(n_off):
-            b2, c2, v2, h2 = _motion_vote1(l, sh[l], offs[j], spans[j], l_start, p_row, p_col, p_vx, l_pol, r, c, z,
+            b2, c2, v2, h2, t2 = _motion_vote1(l, sh[l], offs[j], spans[j], l_start, p_row, p_col, p_vx, l_pol, r, c, z,
                                            h, row_start, max_gap, pa_pos, pa_neg, sx, step_pos,
                                            step_neg, tol_k, cnt)
-            ob[j + 1], oc[j + 1], ov[j + 1] = b2, c2, v2
+            ob[j + 1], oc[j + 1], ov[j + 1], oh[j + 1], ot[j + 1] = b2, c2, v2, h2, t2
             if b2 >= 0 and c2 > min_fit * nl and v2 >= need and c2 > sc:
                 sb, sc, shm = b2, c2, h2
         if sb < 0:
             continue
+        for j in range(1, n_off + 1):            # ties on the winner's plane: their largest hops
+            if ob[j] == sb and oc[j] == sc and ov[j] >= need and oh[j] > shm:
+                shm = oh[j]
         rival = 0
         for j in range(n_off + 1):
-            if ob[j] >= 0 and ov[j] >= need and ob[j] != sb and oc[j] > rival:
+            if ob[j] >= 0 and ov[j] >= need and (ob[j] != sb or ot[j]) and oc[j] > rival:
                 rival = oc[j]
         if rival < ambiguity * sc:
             prev = verdict[l]
