@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from irdepth.evaluate import line_depth_metrics
+from irdepth.evaluate import line_depth_metrics, line_pixel_truth
 from irdepth.hplane import hline_depth_m
 from irdepth.identify import IdentifyConfig, frame_counts, identify_sequence, line_depth_m
 from irdepth.pipeline import recording_features
@@ -85,7 +85,6 @@ class Truth:
 
 
 def evaluate(results, truth: Truth, rig) -> dict:
-    W = rig.ir_camera.width_px
     H = rig.ir_camera.height_px
     z_all, zt_all, id_all = [], [], []
     hz, hzt, hid = [], [], []
@@ -95,11 +94,9 @@ def evaluate(results, truth: Truth, rig) -> dict:
         d, m = truth.depth[fl.index], truth.mask[fl.index]
         vl = fl.vlines
         z = line_depth_m(vl, fl.alpha, rig)
-        r = vl.row.astype(np.int64)
-        c = np.clip(np.round(vl.col_px).astype(np.int64), 0, W - 1)
-        fg = m[r, c]
+        fg, zt = line_pixel_truth(vl.row, vl.col_px, d, m)
         z_all.append(z[fg])
-        zt_all.append(d[r, c][fg])
+        zt_all.append(zt)
         id_all.append(np.isfinite(z[fg]))
         seg = vl.segment_of_pixel
         for k, name in METHOD_NAMES.items():

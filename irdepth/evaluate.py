@@ -231,6 +231,47 @@ def line_depth_metrics(depth_m: np.ndarray, true_depth_m: np.ndarray, identified
         n_pixels=n, n_identified=int(sel.sum()))
 
 
+def line_pixel_truth(rows: np.ndarray, cols_px: np.ndarray, true_depth_m: np.ndarray,
+                     true_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which line pixels lie on the true foreground, and the true depth there.
+
+    Parameters
+    ----------
+    rows, cols_px : ndarray (N,)
+        The line pixels' rows and sub-pixel columns (judged at the nearest pixel).
+    true_depth_m, true_mask : ndarray (H, W)
+        The frame's true depth and foreground mask.
+
+    Returns
+    -------
+    on : ndarray (N,) bool
+        The pixels on the true foreground.
+    true_depth_m : ndarray (on.sum(),)
+        The true depth at those pixels.
+    """
+    h, w = np.shape(true_mask)
+    r = np.clip(np.asarray(rows).astype(np.int64), 0, h - 1)
+    c = np.clip(np.round(np.asarray(cols_px)).astype(np.int64), 0, w - 1)
+    on = np.asarray(true_mask, bool)[r, c]
+    return on, np.asarray(true_depth_m)[r, c][on]
+
+
+def pooled_line_depth_metrics(frames, *, gross_m: float = 0.05) -> dict:
+    """:func:`line_depth_metrics` over the true-foreground line pixels of several frames.
+
+    ``frames`` yields ``(depth_m, rows, cols_px, true_depth_m, true_mask)`` per frame: the line
+    pixels' estimated depth (NaN where unidentified) and positions, and the frame's truth
+    (:func:`line_pixel_truth` picks the pixels on the foreground).
+    """
+    z_all, zt_all = [np.zeros(0)], [np.zeros(0)]
+    for z, rows, cols, d, m in frames:
+        on, zt = line_pixel_truth(rows, cols, d, m)
+        z_all.append(np.asarray(z, np.float64)[on])
+        zt_all.append(zt)
+    z = np.concatenate(z_all)
+    return line_depth_metrics(z, np.concatenate(zt_all), np.isfinite(z), gross_m=gross_m)
+
+
 def dense_metrics(depth_m: np.ndarray, true_depth_m: np.ndarray, true_mask: np.ndarray) -> dict:
     """Figures of a dense depth map against the truth (one frame or stacked frames).
 

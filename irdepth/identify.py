@@ -2015,23 +2015,21 @@ class Identifier:
             best_p = np.full(L, -1, np.int64)
             best_c = np.zeros(L, np.int64)
             best_h = np.zeros(L, np.int64)
-            votes = [(b0, c0, cov0, t0)]
-            tied = []
+            votes = [(b0, c0, cov0, t0, h0)]
             for o in offs:
                 bo, co, covo, ho, to = self._motion_vote(ref, rows, cols - sh[line] - o, vx, line, pos, step,
                                                      planes, len(pa_pos), pa_pos, pa_neg, L)
-                votes.append((bo, co, covo, to))
-                tied.append((np.where((co > cfg.motion_min_fit * n) & (covo >= need_cov), bo, -1), co, ho))
+                votes.append((bo, co, covo, to, ho))
                 up = (bo >= 0) & (co > cfg.motion_min_fit * n) & (covo >= need_cov) & (co > best_c)
                 best_p[up], best_c[up], best_h[up] = bo[up], co[up], ho[up]
             rival = np.zeros(L, np.int64)
-            for bo, co, covo, to in votes:
+            for bo, co, covo, to, _ in votes:
                 r_ = (bo >= 0) & (covo >= need_cov) & ((bo != best_p) | to)
                 rival[r_] = np.maximum(rival[r_], co[r_])
             # Shifts tied with the winner on its plane give their largest hops too (no side
             # preferred: a mirrored capture ties the same shifts the other way round).
-            for bo, co, ho in tied:
-                t_ = (bo >= 0) & (bo == best_p) & (co == best_c)
+            for bo, co, covo, _, ho in votes[1:]:
+                t_ = (bo >= 0) & (bo == best_p) & (co == best_c) & (covo >= need_cov)
                 best_h[t_] = np.maximum(best_h[t_], ho[t_])
             acc = srch & (best_p >= 0) & (rival < cfg.motion_search_ambiguity * best_c)
             bl, bp = np.flatnonzero(acc), best_p[acc]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from irdepth.errors import InputError
-from irdepth.evaluate import line_depth_metrics
+from irdepth.evaluate import line_depth_metrics, pooled_line_depth_metrics
 from irdepth.hplane import SweepTracker, fit_sweep, hline_depth_m, strip_beta
 from irdepth.identify import (FrameLines, Identifier, IdentifyConfig, frame_counts,
                               identify_sequence, line_depth_m, sparse_depth_image)
@@ -66,17 +66,9 @@ def features(objects):
 
 def _line_metrics(rec, results):
     """line_depth_metrics over the foreground line pixels of all frames (truth at the pixel)."""
-    z_all, zt_all, id_all = [], [], []
-    for fl in results:
-        d, m = rec.gt_ir_depth_m(fl.index), rec.gt_ir_mask(fl.index)
-        z = line_depth_m(fl.vlines, fl.alpha, rec.rig)
-        r = fl.vlines.row.astype(np.int64)
-        c = np.clip(np.round(fl.vlines.col_px).astype(np.int64), 0, W - 1)
-        fg = m[r, c]
-        z_all.append(z[fg])
-        zt_all.append(d[r, c][fg])
-        id_all.append(np.isfinite(z[fg]))
-    return line_depth_metrics(np.concatenate(z_all), np.concatenate(zt_all), np.concatenate(id_all))
+    return pooled_line_depth_metrics(
+        (line_depth_m(fl.vlines, fl.alpha, rec.rig), fl.vlines.row, fl.vlines.col_px,
+         rec.gt_ir_depth_m(fl.index), rec.gt_ir_mask(fl.index)) for fl in results)
 
 
 # ----------------------------------------------------------------------------------------------

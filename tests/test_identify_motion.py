@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from irdepth.errors import InputError
-from irdepth.evaluate import line_depth_metrics
+from irdepth.evaluate import pooled_line_depth_metrics
 from irdepth.identify import Identifier, IdentifyConfig, identify_sequence, line_depth_m
 from irdepth.pipeline import recording_features
 from irdepth.recording import Recording
@@ -44,17 +44,9 @@ def run(tmp_path_factory):
 
 def _figures(rec, results):
     """(correct, gross) pixels as fractions of the foreground line pixels, and the metrics."""
-    z_all, zt_all, id_all = [], [], []
-    for fl in results:
-        d, m = rec.gt_ir_depth_m(fl.index), rec.gt_ir_mask(fl.index)
-        z = line_depth_m(fl.vlines, fl.alpha, rec.rig)
-        r = fl.vlines.row.astype(np.int64)
-        c = np.clip(np.round(fl.vlines.col_px).astype(np.int64), 0, W - 1)
-        fg = m[r, c]
-        z_all.append(z[fg])
-        zt_all.append(d[r, c][fg])
-        id_all.append(np.isfinite(z[fg]))
-    met = line_depth_metrics(np.concatenate(z_all), np.concatenate(zt_all), np.concatenate(id_all))
+    met = pooled_line_depth_metrics(
+        (line_depth_m(fl.vlines, fl.alpha, rec.rig), fl.vlines.row, fl.vlines.col_px,
+         rec.gt_ir_depth_m(fl.index), rec.gt_ir_mask(fl.index)) for fl in results)
     ident = met["identified_fraction"]
     gross = ident * met["gross_fraction"]
     return ident - gross, gross, met
