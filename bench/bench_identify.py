@@ -10,6 +10,10 @@ Figures (irdepth.evaluate.line_depth_metrics on the foreground line pixels, fore
 gt/ir_mask at the pixel, true depth = gt/ir_depth at the pixel):
   ident    identified fraction of foreground line pixels       goal ≥ 0.95 offline, ≥ 0.85 causal
   gross    identified pixels with |z − z_true| > 5 cm           goal ≤ 0.005
+  g_off    gross among the identified pixels more than 2 px from a true depth
+           discontinuity (evaluate.depth_edge_mask, line_depth_split)
+  g_at     share of the gross pixels that lie within 2 px of one (occluding contours,
+           the subject's outline: a pixel there sees two surfaces)
   rel      median |z − z_true| / z_true                         goal ≤ 0.003
   h_rel    H-line: median relative depth error on the foreground H-line pixels
   h_cov    H-line: fraction of foreground H-line pixels with a depth (β known)
@@ -32,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from irdepth.evaluate import line_depth_metrics, line_pixel_truth
+from irdepth.evaluate import depth_edge_mask, line_depth_metrics, line_depth_split, line_pixel_truth
 from irdepth.hplane import hline_depth_m
 from irdepth.identify import IdentifyConfig, frame_counts, identify_sequence, line_depth_m
 from irdepth.pipeline import recording_features
@@ -56,6 +60,11 @@ VARIANTS = [
     ("paper + sweep prediction", dict(PLAIN, sweep_prediction=True)),
     ("full (catalogue + sweep)", dict()),
     ("full causal", dict(causal=True)),
+    # Live with a short delay: the frame is final `lag_frames` frames later (the offline
+    # features need one frame more, for the H-line's XOR with the next frame).
+    ("full lag 1", dict(lag_frames=1)),
+    ("full lag 2", dict(lag_frames=2)),
+    ("full lag 4", dict(lag_frames=4)),
 ]
 
 
@@ -82,11 +91,12 @@ class Truth:
         self.depth = [rec.gt_ir_depth_m(i) for i in range(rec.n_ir)]
         self.mask = [rec.gt_ir_mask(i) for i in range(rec.n_ir)]
         self.beta = rec.gt_hplane()
+        self.edge = [depth_edge_mask(d) for d in self.depth]
 
 
 def evaluate(results, truth: Truth, rig) -> dict:
     H = rig.ir_camera.height_px
-    z_all, zt_all, id_all = [], [], []
+    z_all, zt_all, id_all, e_all = [], [], [], []
     hz, hzt, hid = [], [], []
     beta_err, beta_pred_err, n_beta, n_pred = [], [], 0, 0
     by = {k: 0 for k in METHOD_NAMES.values()}
@@ -98,6 +108,9 @@ def evaluate(results, truth: Truth, rig) -> dict:
         z_all.append(z[fg])
         zt_all.append(zt)
         id_all.append(np.isfinite(z[fg]))
+        e_all.append(truth.edge[fl.index][np.clip(vl.row.astype(np.int64), 0, H - 1),
+                                          np.clip(np.round(vl.col_px).astype(np.int64), 0,
+                                                  d.shape[1] - 1)][fg])
         seg = vl.segment_of_pixel
         for k, name in METHOD_NAMES.items():
             by[name] += int(((fl.method[seg] == k) & fg).sum())
@@ -115,10 +128,12 @@ def evaluate(results, truth: Truth, rig) -> dict:
             n_beta += 1
             n_pred += int(fl.beta_predicted)
     lm = line_depth_metrics(np.concatenate(z_all), np.concatenate(zt_all), np.concatenate(id_all))
+    sp = line_depth_split(np.concatenate(z_all), np.concatenate(zt_all), np.concatenate(e_all))
     hm = line_depth_metrics(np.concatenate(hz), np.concatenate(hzt), np.concatenate(hid))
     return dict(
         ident=lm["identified_fraction"], gross=lm["gross_fraction"], rel=lm["median_rel_error"],
-        n_px=lm["n_pixels"], h_rel=hm["median_rel_error"], h_gross=hm["gross_fraction"],
+        n_px=lm["n_pixels"], gross_off_edge=sp["gross_off_edge"], edge_share=sp["edge_share"],
+        gross_edge_share=sp["gross_edge_share"], h_rel=hm["median_rel_error"], h_gross=hm["gross_fraction"],
         h_cov=hm["identified_fraction"],
         beta_px=float(np.median(beta_err + beta_pred_err)) if beta_err or beta_pred_err else float("nan"),
         beta_pred_px=float(np.median(beta_pred_err)) if beta_pred_err else float("nan"),
@@ -142,11 +157,12 @@ def run(features, rig, truth, kw) -> dict:
 
 
 def table(title: str, rows: list[tuple[str, dict]]) -> str:
-    head = (f"{'variant':<31} {'ident':>6} {'gross':>7} {'rel':>7} {'h_rel':>7} {'h_cov':>6} "
-            f"{'beta_px':>7} {'ms':>6}")
+    head = (f"{'variant':<31} {'ident':>6} {'gross':>7} {'g_off':>7} {'g_at':>5} {'rel':>7} "
+            f"{'h_rel':>7} {'h_cov':>6} {'beta_px':>7} {'ms':>6}")
     lines = [title, head, "-" * len(head)]
     for name, r in rows:
-        lines.append(f"{name:<31} {r['ident']:6.3f} {r['gross']:7.4f} {r['rel']:7.4f} "
+        lines.append(f"{name:<31} {r['ident']:6.3f} {r['gross']:7.4f} {r['gross_off_edge']:7.4f} "
+                     f"{r['gross_edge_share']:5.2f} {r['rel']:7.4f} "
                      f"{r['h_rel']:7.4f} {r['h_cov']:6.3f} {r['beta_px']:7.3f} {r['ms']:6.1f}")
     return "\n".join(lines)
 

@@ -11,6 +11,7 @@ Two kinds of functions live here, all pure on arrays:
   ``hline_metrics``            recall of true laser columns within ``tol_px``; false found columns
   ``vline_metrics``            recall of true stripe-edge pixels within ``tol_px``; sub-pixel error
   ``line_depth_metrics``       identified fraction, gross errors, median relative depth error
+  ``line_depth_split``         gross errors on and off the true depth discontinuities
   ``dense_metrics``            coverage, spill, median and 90th-percentile |z − z_true|
   ``mask_metrics``             IoU, recall, precision of a silhouette
   ===========================  =================================================================
@@ -881,3 +882,74 @@ def vline_precision_metrics(found_rows, found_cols, found_pol, true_rows, true_c
     n_false = int((dist > tol_px).sum())
     return dict(n_found=int(len(fr)), n_false=n_false,
                 false_fraction=n_false / len(fr) if len(fr) else 0.0)
+
+
+def depth_edge_mask(true_depth_m: np.ndarray, *, jump_m: float = 0.05, radius_px: int = 2
+                    ) -> np.ndarray:
+    """Pixels within ``radius_px`` columns of a true depth discontinuity in their row.
+
+    A discontinuity lies between two horizontally neighbouring pixels whose true depths differ
+    by more than ``jump_m`` (a pixel with no surface, depth 0, against one with a surface counts
+    too). Line pixels there sit on an occluding contour or on the subject's outline, where a
+    pixel sees two surfaces and a V-line is either the contour itself (no stripe edge) or a
+    stripe edge cut by it: the gross errors of the line depth concentrate there (see
+    :func:`line_depth_split`).
+
+    Parameters
+    ----------
+    true_depth_m : ndarray (H, W)
+        True depth (0 = no surface).
+    jump_m : float, keyword-only
+        Least depth difference of a discontinuity (default 0.05 m, the gross-error limit).
+    radius_px : int, keyword-only
+        Columns on each side of the discontinuity that are marked (default 2).
+
+    Returns
+    -------
+    ndarray (H, W) bool
+    """
+    z = np.asarray(true_depth_m, np.float64)
+    jump = np.abs(np.diff(z, axis=1)) > jump_m                       # between c and c + 1
+    k = int(radius_px)
+    h, w = z.shape
+    # Column x is marked when a jump lies between c and c + 1 for some c in [x − k, x + k − 1]:
+    # a running count of the jumps over that window.
+    cum = np.zeros((h, w + 2 * k), np.int64)
+    cum[:, k + 1:k + w] = np.cumsum(jump, axis=1)
+    cum[:, k + w:] = cum[:, k + w - 1:k + w]
+    x = np.arange(w)
+    return (cum[:, x + 2 * k] - cum[:, x]) > 0
+
+
+def line_depth_split(depth_m: np.ndarray, true_depth_m: np.ndarray, near_edge: np.ndarray, *,
+                     gross_m: float = 0.05) -> dict:
+    """Gross line-depth errors apart on and off the true depth discontinuities.
+
+    Parameters
+    ----------
+    depth_m, true_depth_m : ndarray (N,)
+        Estimated (NaN where unidentified) and true depth of the line pixels on the foreground.
+    near_edge : ndarray (N,) bool
+        Which of them lie near a discontinuity (:func:`depth_edge_mask` at the pixel).
+    gross_m : float, keyword-only
+        Gross-error limit (default 0.05 m).
+
+    Returns
+    -------
+    dict
+        ``edge_share`` — the fraction of the identified pixels that lie near a discontinuity;
+        ``gross_edge`` / ``gross_off_edge`` — the gross fraction among the identified pixels
+        near / away from one; ``gross_edge_share`` — the fraction of all gross pixels that lie
+        near one. NaN where a set is empty.
+    """
+    z = np.asarray(depth_m, np.float64)
+    zt = np.asarray(true_depth_m, np.float64)
+    e = np.asarray(near_edge, bool)
+    idf = np.isfinite(z) & (z > 0) & (zt > 0)
+    gross = idf & (np.abs(np.where(idf, z, 0.0) - zt) > gross_m)
+
+    def frac(a, b):
+        return float(a.sum() / b.sum()) if b.sum() else float("nan")
+
+    return dict(edge_share=frac(idf & e, idf), gross_edge=frac(gross & e, idf & e),
+                gross_off_edge=frac(gross & ~e, idf & ~e), gross_edge_share=frac(gross & e, gross))

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from irdepth.errors import InputError
-from irdepth.evaluate import line_depth_metrics, pooled_line_depth_metrics
+from irdepth.evaluate import (depth_edge_mask, line_depth_metrics, line_depth_split,
+                              line_pixel_truth, pooled_line_depth_metrics)
 from irdepth.hplane import SweepTracker, fit_sweep, hline_depth_m, strip_beta
 from irdepth.identify import (FrameLines, Identifier, IdentifyConfig, frame_counts,
                               identify_sequence, line_depth_m, sparse_depth_image)
@@ -508,6 +509,44 @@ def test_cut_takes_gross_errors_of_real_features_for_few_correct_pixels(objects,
     correct = lambda m: m["n_identified"] * (1.0 - m["gross_fraction"])
     assert on["gross_fraction"] <= 0.9 * off["gross_fraction"]
     assert correct(on) >= 0.975 * correct(off)
+
+
+def test_depth_edge_mask_and_split_exact():
+    """A step of 0.3 m between columns 4 and 5 marks columns 3–6 at radius 2 (4–5 at radius
+    1); a step of 0.04 m marks nothing; the split counts the identified pixels on each side."""
+    z = np.full((2, 10), 2.0)
+    z[0, 5:] = 2.3
+    z[1, 5:] = 2.04
+    assert np.flatnonzero(depth_edge_mask(z, radius_px=2)[0]).tolist() == [3, 4, 5, 6]
+    assert np.flatnonzero(depth_edge_mask(z, radius_px=1)[0]).tolist() == [4, 5]
+    assert not depth_edge_mask(z)[1].any()
+    est = np.array([2.0, 2.2, 2.0, 2.1, np.nan, 2.0])       # two gross: at an edge, and off it
+    true = np.array([2.0, 2.0, 2.0, 2.0, 2.0, 2.0])
+    edge = np.array([True, True, False, False, False, False])
+    s = line_depth_split(est, true, edge)
+    assert s["edge_share"] == pytest.approx(2 / 5)
+    assert s["gross_edge"] == pytest.approx(1 / 2)
+    assert s["gross_off_edge"] == pytest.approx(1 / 3)
+    assert s["gross_edge_share"] == pytest.approx(1 / 2)
+
+
+def test_gross_errors_gather_at_depth_discontinuities(objects, objects_real):
+    """Real features of the objects (320×240, 24 frames; measured: 4.2 % of the identified
+    pixels lie within 2 px of a true depth step, 27 % of them gross, against 2.0 % elsewhere):
+    a line pixel at a step — an occluding contour, the outline, which a pixel sees as two
+    surfaces — is gross at least five times as often as one away from them."""
+    zs, ts, es = [], [], []
+    for fl in identify_sequence(objects.rig, objects_real, IdentifyConfig()):
+        d = objects.gt_ir_depth_m(fl.index)
+        vl = fl.vlines
+        on, zt = line_pixel_truth(vl.row, vl.col_px, d, objects.gt_ir_mask(fl.index))
+        c = np.clip(np.round(vl.col_px).astype(np.int64), 0, d.shape[1] - 1)
+        es.append(depth_edge_mask(d)[vl.row, c][on])
+        zs.append(line_depth_m(vl, fl.alpha, objects.rig)[on])
+        ts.append(zt)
+    s = line_depth_split(np.concatenate(zs), np.concatenate(ts), np.concatenate(es))
+    assert 0.01 <= s["edge_share"] <= 0.10
+    assert s["gross_edge"] >= 5.0 * s["gross_off_edge"]
 
 
 def test_link_weak_shift_is_checked():
