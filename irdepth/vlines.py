@@ -877,7 +877,8 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
                strength_window_px: int = STRENGTH_WINDOW_PX,
                min_pattern_support: float = 0.2, pattern_tol: float = 0.15,
                pattern_ratio: float = 0.7, pattern_max_gap: float = 1.0,
-               period_px: float | None = None) -> VLines:
+               period_px: float | None = None, crowded_gap: float = 0.3125,
+               crowded_max_px: int | None = None) -> VLines:
     """Link edge pixels row to row into V-line segments of one polarity, then split them.
 
     Parameters
@@ -968,6 +969,26 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
     period_px : float, optional, keyword-only
         Stripe period of that test, pixels; None (the default): ``strength_window_px``, one
         stripe period.
+    crowded_gap, crowded_max_px : keyword-only
+        Segments shorter than ``crowded_max_px`` rows (None, the default: a 24th of the frame's
+        height, 20 rows at 480, 10 at 240 — the subject's lines are as many times shorter as
+        the frame is smaller, the stripe period is not) whose nearest neighbouring
+        edge in the row lies, over most of their rows (:func:`crowding_px`, the median), closer
+        than ``crowded_gap`` stripe periods (``period_px``; default 0.3125, 5 px at 16 px) are
+        dropped (``crowded_max_px`` 0 = off): where an occluding contour cuts the pattern its
+        phase jumps, and the contour and the cut stripe ends make short edges crowded against
+        their neighbours — segments on no stripe edge, which either stay unidentified or take
+        a stripe edge's plane and a depth between the two surfaces. Measured end to end
+        (``irdepth reconstruct`` + ``evaluate_sequence``, 640×480; dense p90 / identified
+        fraction / gross line pixels, without → with): walk 2 s 20.9 → 19.1 mm / 0.890 →
+        0.927 / 2.97 → 2.23 %; walk, light on the left 32.1 → 31.1 mm / 0.842 → 0.884 / 2.70
+        → 2.29 %; walk 4 s 26.1 → 24.9 mm / 0.885 → 0.920 / 3.04 → 2.40 %; occlude 4 s 17.1 →
+        16.9 mm / 0.922 → 0.944 / 2.52 → 2.25 %; objects 4 s 12.1 mm (unchanged) / 0.972 →
+        0.978 / 0.68 → 0.54 %; run 163 → 143 mm; punch 265 → 284 mm (its gross 10.1 → 10.6 %).
+        The price is in the detector's own figures (``bench/bench_features.py --rec``, the 2 s
+        walk, 640×480): recall of true stripe-edge pixels 0.922 → 0.910 (0.62 of the 1.2
+        points lost lie within 3 px of a depth step, beside the contour), found pixels on no
+        true edge 21.5 → 16.9 %.
 
     Returns
     -------
@@ -1010,12 +1031,13 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
     weak = _weak_args(min_relative_strength, strength_window_px)  # checked even when unused
     if strength is None:
         weak = None
-    pat = _pattern_args(min_pattern_support,
-                        strength_window_px if period_px is None else period_px, pattern_tol,
-                        pattern_ratio, pattern_max_gap)
-    return _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_rows,
-                 band_gap_rows, max_strength_ratio if strength is not None else 0.0,
-                 min_length_px, split=sp, weak=weak, pattern=pat)
+    per = strength_window_px if period_px is None else period_px
+    pat = _pattern_args(min_pattern_support, per, pattern_tol, pattern_ratio, pattern_max_gap)
+    crowd = _crowded_args(crowded_gap, crowded_max_px, per, H)
+    vl = _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_rows,
+               band_gap_rows, max_strength_ratio if strength is not None else 0.0,
+               min_length_px, split=sp, weak=weak, pattern=pat)
+    return drop_crowded(vl, max_gap_px=crowd[0], max_length_px=crowd[1])
 
 
 def _check_link_params(link_px, start_link_px, max_slope, max_gap_rows, band_gap_rows,
@@ -1261,7 +1283,8 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
                   period_px: float | None = None, envelope_guard: float = 0.25,
                   envelope_guard_rule: str = "all",
                   min_pattern_support: float = 0.2, pattern_tol: float = 0.15,
-                  pattern_ratio: float = 0.7, pattern_max_gap: float = 1.0) -> VLines:
+                  pattern_ratio: float = 0.7, pattern_max_gap: float = 1.0,
+                  crowded_gap: float = 0.3125, crowded_max_px: int | None = None) -> VLines:
     """V-line segments of one IR frame, clipped to its silhouette.
 
     Parameters
@@ -1282,8 +1305,8 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
     link_px, start_link_px, max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, \
 min_length_px, split, split_window_rows, split_min_window_rows, max_kink, max_jump_px, \
 split_noise_z, max_strength_step, outline_px, min_piece_px, min_relative_strength, \
-strength_window_px, min_pattern_support, pattern_tol, pattern_ratio, pattern_max_gap : \
-keyword-only
+strength_window_px, min_pattern_support, pattern_tol, pattern_ratio, pattern_max_gap, \
+crowded_gap, crowded_max_px : keyword-only
         See :func:`link_edges`.
     band_height_px : float, keyword-only
         Height of the band around ``hline``, pixels (default 7.5); ``band_gap_rows`` None
@@ -1335,6 +1358,7 @@ keyword-only
     if not (math.isfinite(per) and per >= 2):
         raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
     pat = _pattern_args(min_pattern_support, per, pattern_tol, pattern_ratio, pattern_max_gap)
+    crowd = _crowded_args(crowded_gap, crowded_max_px, per, H)
     if normalize:
         sm = cv2.filter2D(img, cv2.CV_32F, _ROWS_121, borderType=cv2.BORDER_REPLICATE)
         E, D, span = _envelopes(sm, ins, per)
@@ -1343,6 +1367,78 @@ keyword-only
     r, c, p, st = _edge_kernel(img, np.float32(threshold), subpixel == "gaussian", ins, E, D,
                                span, bool(normalize), np.float32(guard),
                                np.float32(ENVELOPE_FLOOR_DN), any_rule)
-    return _link(r, c, p, st.astype(np.float64), ins, band, H, link_px, start_link_px,
-                 max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px,
-                 split=sp, weak=weak, pattern=pat)
+    vl = _link(r, c, p, st.astype(np.float64), ins, band, H, link_px, start_link_px,
+               max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px,
+               split=sp, weak=weak, pattern=pat)
+    return drop_crowded(vl, max_gap_px=crowd[0], max_length_px=crowd[1])
+
+
+# ----------------------------------------------------------------------------------------------
+# Crowded short segments (phase jumps of the pattern at occluding contours)
+# ----------------------------------------------------------------------------------------------
+
+def crowding_px(vlines: VLines) -> np.ndarray:
+    """Median, over each segment's pixels, of the column distance to the nearest pixel of
+    another segment in the same row, on either side (inf for a segment alone in its rows).
+
+    Inside the stripe pattern the nearest edge is about half a period away (closer on a
+    surface slanted to the camera, but then on both sides alike). Where an occluding contour
+    cuts the pattern, its phase jumps: the contour is a vertical edge too, and the runs of
+    stripe and gap next to it are cut short, so that an edge lies much closer to the contour
+    than the pattern's spacing. The figure is the same in the mirror image.
+
+    Parameters
+    ----------
+    vlines : VLines
+
+    Returns
+    -------
+    ndarray (S,) float64
+        Pixels.
+    """
+    S = vlines.n_segments
+    if S == 0:
+        return np.zeros(0)
+    r = np.asarray(vlines.row, np.int64)
+    c = np.asarray(vlines.col_px, np.float64)
+    o = np.lexsort((c, r))
+    rs, cs = r[o], c[o]
+    gap = np.where(rs[1:] == rs[:-1], np.diff(cs), np.inf)
+    near = np.empty(len(r))
+    near[o] = np.minimum(np.r_[np.inf, gap], np.r_[gap, np.inf])
+    seg = vlines.segment_of_pixel
+    order = np.lexsort((near, seg))                 # by segment, then distance
+    n = vlines.length
+    mid_lo = vlines.start[:-1] + (n - 1) // 2
+    mid_hi = vlines.start[:-1] + n // 2
+    v = near[order]
+    return 0.5 * (v[mid_lo] + v[mid_hi])
+
+
+def _crowded_args(crowded_gap, crowded_max_px, period_px, height_px) -> tuple[float, int]:
+    """Checked parameters of the crowded-segment filter: (gap in pixels, rows)."""
+    g = float(crowded_gap)
+    if not (math.isfinite(g) and g >= 0):
+        raise InputError(f"crowded_gap must be a number >= 0, got {crowded_gap!r}")
+    if crowded_max_px is None:
+        crowded_max_px = int(round(height_px / 24))
+    if int(crowded_max_px) != crowded_max_px or crowded_max_px < 0:
+        raise InputError(f"crowded_max_px must be a whole number >= 0, got {crowded_max_px!r}")
+    return g * float(period_px), int(crowded_max_px)
+
+
+def drop_crowded(vlines: VLines, *, max_gap_px: float, max_length_px: int) -> VLines:
+    """The segments less ``max_length_px`` rows long whose :func:`crowding_px` is below
+    ``max_gap_px`` removed (see :func:`detect_vlines`, ``crowded_gap``)."""
+    S = vlines.n_segments
+    if S == 0 or max_length_px <= 0:
+        return vlines
+    drop = (vlines.length < int(max_length_px)) & (crowding_px(vlines) < float(max_gap_px))
+    if not drop.any():
+        return vlines
+    keep = ~drop
+    pix = keep[vlines.segment_of_pixel]
+    start = np.zeros(int(keep.sum()) + 1, np.int64)
+    start[1:] = np.cumsum(vlines.length[keep])
+    return VLines(row=vlines.row[pix], col_px=vlines.col_px[pix], start=start,
+                  polarity=vlines.polarity[keep])

@@ -26,9 +26,9 @@ from irdepth.rig import default_rig
 from irdepth.sim.render import SimParams
 from irdepth.sim.simulate import simulate
 from irdepth.silhouette import background_model, ir_silhouette
-from irdepth.types import HLine
-from irdepth.vlines import (detect_vlines, edge_pixels, link_edges, pattern_support,
-                            stripe_envelopes)
+from irdepth.types import HLine, VLines
+from irdepth.vlines import (crowding_px, detect_vlines, drop_crowded, edge_pixels, link_edges,
+                            pattern_support, stripe_envelopes)
 
 W, H = 320, 240
 
@@ -40,12 +40,13 @@ TOL = dict(
     hline_planes_recall=0.91,    # planes 320×240 (measured 0.929)
     hline_planes_false=0.075,    # … (measured 0.065)
     hline_error_px=0.1,          # median |row − true row| (measured 0.05–0.065)
-    vline_recall_interior=0.93,  # ≥ 3 px from the outline (measured 0.937; 0.960 without the
+    vline_recall_interior=0.915,  # ≥ 3 px from the outline (measured 0.923; 0.937 without the
+                                 # crowded-segment filter, 0.960 without that and the
                                  # pattern-support filter: at 320×240 an arm is narrower than
-                                 # a stripe period; at 640×480 0.971 → 0.970)
-    vline_recall_all=0.85,       # all foreground edge pixels (measured 0.863; 0.886 without
-                                 # the pattern-support filter, 0.884 without the envelope
-                                 # normalisation)
+                                 # a stripe period; at 640×480 0.971 → 0.970 → 0.960)
+    vline_recall_all=0.84,       # all foreground edge pixels (measured 0.846; 0.855 without
+                                 # the crowded-segment filter, 0.884 without that and the
+                                 # pattern-support filter)
     vline_board_error_px=0.15,   # fronto-parallel board (measured 0.054)
     vline_mixed=0.03,
     vline_split_off=0.8,         # mixed segments' wrong pixels after / before the split (0.66)
@@ -423,7 +424,7 @@ def test_silhouette_leaves_the_laser_band_on_the_wall_out(planes, walk):
 # V-lines
 # ----------------------------------------------------------------------------------------------
 
-def test_vline_recall_at_least_95pct_interior_87pct_all_within_half_px(walk):
+def test_vline_recall_at_least_91pct_interior_84pct_all_within_half_px(walk):
     frames = range(len(walk["vl"]))
     found, true_in = _vline_arrays(walk, frames, _interior)
     m_in = ev.vline_metrics(*found, *true_in)
@@ -566,10 +567,11 @@ def test_vline_split_and_weak_filter_cut_the_wrong_pixels_of_mixed_segments_by_a
     Measured: 20 % of the segment pixels as linked, 13 % after the split and the weak-segment
     filter; recall of the foreground edge pixels 0.884 → 0.884 (pieces of 3 px and more kept).
     """
-    # (the pattern-support filter, tested on its own below, is off in both)
+    # (the pattern-support and the crowded-segment filters, tested on their own below, are off
+    # in both)
     before, off0, rec0 = _purity(walk, split=False, min_relative_strength=0.0,
-                                 min_pattern_support=0.0)
-    after, off1, rec1 = _purity(walk, min_pattern_support=0.0)
+                                 min_pattern_support=0.0, crowded_max_px=0)
+    after, off1, rec1 = _purity(walk, min_pattern_support=0.0, crowded_max_px=0)
     assert before["n_pixels"] > 10000
     assert off1 <= TOL["vline_split_off"] * off0, (off0, off1)
     assert rec1 >= rec0 - TOL["vline_split_recall_loss"], (rec0, rec1)
@@ -577,6 +579,43 @@ def test_vline_split_and_weak_filter_cut_the_wrong_pixels_of_mixed_segments_by_a
     frac = lambda t: t["impure_pixels"] / t["n_pixels"]
     assert frac(after) <= 0.9 * frac(before), (frac(before), frac(after))
 
+
+
+def test_vline_crowded_filter_drops_mostly_segments_on_no_stripe_edge(walk):
+    """Short segments crowded against a neighbouring edge — the contour and the cut stripe ends
+    where an occluding contour breaks the pattern — are dropped (walk 320×240, 12 frames).
+
+    Measured: 613 of 10 359 segment pixels dropped; 575 of them (94 %) in impure segments, 413
+    (67 %) in segments on no stripe edge at all; recall of the foreground edge pixels within
+    0.5 px 0.855 → 0.846 (at 640×480, 2 s: 0.922 → 0.910, and end to end the walk's dense p90
+    20.9 → 19.1 mm, see ``vlines.link_edges``).
+    """
+    before, _, rec0 = _purity(walk, crowded_max_px=0)
+    after, _, rec1 = _purity(walk)
+    dropped = before["n_pixels"] - after["n_pixels"]
+    assert dropped >= 300, dropped
+    assert before["impure_pixels"] - after["impure_pixels"] >= 0.8 * dropped
+    assert before["no_edge_pixels"] - after["no_edge_pixels"] >= 0.5 * dropped
+    assert rec1 >= rec0 - 0.015, (rec0, rec1)
+
+
+def test_crowding_is_the_median_nearest_neighbour_distance_and_bad_settings_are_named():
+    """Three segments in rows 0–3: a at column 10, b at 18 (8 px on), c at 20 in rows 0–1 and
+    at 30 in rows 2–3. Crowding: a 8; b 2 in two rows, 8 in two (median 5); c 2, 2, 12, 12 (7)."""
+    rows = np.array([0, 1, 2, 3] * 3, np.int32)
+    cols = np.array([10.0] * 4 + [18.0] * 4 + [20.0, 20.0, 30.0, 30.0])
+    vl = VLines(row=rows, col_px=cols, start=np.array([0, 4, 8, 12]),
+                polarity=np.array([1, -1, 1], np.int8))
+    np.testing.assert_allclose(crowding_px(vl), [8.0, 5.0, 7.0])
+    kept = drop_crowded(vl, max_gap_px=6.0, max_length_px=5)     # b goes
+    assert kept.n_segments == 2 and kept.polarity.tolist() == [1, 1]
+    np.testing.assert_array_equal(kept.col_px, np.r_[cols[:4], cols[8:]])
+    assert drop_crowded(vl, max_gap_px=6.0, max_length_px=4).n_segments == 3   # 4 rows: kept
+    frame = np.zeros((H, W), np.uint8)
+    with pytest.raises(InputError, match="crowded_gap"):
+        detect_vlines(frame, crowded_gap=-1.0)
+    with pytest.raises(InputError, match="crowded_max_px"):
+        detect_vlines(frame, crowded_max_px=2.5)
 
 
 def test_vline_pattern_support_drops_segments_on_no_stripe_edge(walk):

@@ -499,15 +499,16 @@ def objects_real(objects):
 
 
 def test_cut_takes_gross_errors_of_real_features_for_few_correct_pixels(objects, objects_real):
-    """Real features of the objects (320×240, 24 frames; measured: gross 6.2 % → 5.4 %, correct
-    pixels −1.6 %): the cut takes a tenth of the gross errors for at most 2.5 % of the correct
-    (identified, not gross) pixels. (At 640×480, 4 s: 1.09 % → 0.51 % for −0.5 %, see
-    IdentifyConfig.cut_off_plane.)"""
+    """Real features of the objects (320×240, 24 frames; measured: gross 3.30 % → 3.01 %, correct
+    pixels −0.3 %; before the crowded-segment filter of the V-lines took some of the same
+    segments, 6.2 % → 5.4 %): the cut takes at least 7 % of the gross errors for at most 2.5 % of
+    the correct (identified, not gross) pixels. (At 640×480, 4 s: 1.09 % → 0.51 % for −0.5 %,
+    see IdentifyConfig.cut_off_plane.)"""
     on = _line_metrics(objects, identify_sequence(objects.rig, objects_real, IdentifyConfig()))
     off = _line_metrics(objects, identify_sequence(objects.rig, objects_real,
                                                    IdentifyConfig(cut_off_plane=False)))
     correct = lambda m: m["n_identified"] * (1.0 - m["gross_fraction"])
-    assert on["gross_fraction"] <= 0.9 * off["gross_fraction"]
+    assert on["gross_fraction"] <= 0.93 * off["gross_fraction"]
     assert correct(on) >= 0.975 * correct(off)
 
 

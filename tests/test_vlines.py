@@ -26,7 +26,8 @@ from irdepth.vlines import detect_vlines, edge_pixels, link_edges
 
 W, H = 320, 240
 TOL = dict(
-    recall_all=0.85,          # default rule, all foreground edge pixels (measured 0.857)
+    recall_all=0.84,          # default rule, all foreground edge pixels (measured 0.846; 0.857
+                              # without the crowded-segment filter)
     recall_gain=0.004,        # "any" over "all" (measured +0.0056: 0.857 → 0.863)
     rim_gain=0.007,           # … of those within 3 px of the outline (measured 0.694 → 0.704)
     false_all=0.40,           # found pixels with no true edge within 0.5 px (measured 0.376;
