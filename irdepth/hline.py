@@ -990,6 +990,107 @@ def _edge_strength(o0, o1, top, bot, cols, half_cols):
 
 
 @numba.njit(cache=True, nogil=True)
+def _run_end(res, r, c, sign, half):
+    """Sub-pixel end of a run whose last row above ``half`` is ``r`` (going ``sign``)."""
+    H = res.shape[0]
+    t = r + sign
+    if t < 0 or t >= H:
+        return float(r)
+    v1 = res[r, c]
+    v0 = res[t, c]
+    return r + sign * min(max((v1 - half) / max(v1 - v0, 1e-6), 0.0), 1.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px):
+    """The centre of a band that an occluding edge splits into two parts, one on each surface.
+
+    Where an occluding edge crosses the band (a board's front and the wall behind it), the band
+    is two bright runs of the (row-smoothed) residual ``res`` separated by a dark gap (the
+    edge's laser shadow, or the edge itself), each narrower than a whole band; their outer ends
+    are the band's own edges, their inner ends the cut. The band's centre lies in the larger
+    part (the one holding more of the band's height), half a band height (``h``) from that
+    part's outer end. For each candidate (``rows``, ``cols``): the run around its peak (the
+    largest value within ±h/2 rows) at half maximum, a second run beyond a gap whose peak is
+    at least ``level`` of the first's (searched up to ``reach`` rows beyond each end; between
+    the two, the residual falls below half of the smaller peak), the two together at most
+    ``max_width`` rows tall, one of them wider by more than ``min_diff_px``. Returns (N,)
+    float64: the centre, NaN where no such pair.
+    """
+    H = res.shape[0]
+    n = rows.shape[0]
+    out = np.full(n, np.nan)
+    k = int(math.ceil(0.5 * h))
+    rr = int(math.ceil(reach))
+    for q in range(n):
+        c = cols[q]
+        pk = rows[q]
+        for t in range(max(rows[q] - k, 0), min(rows[q] + k, H - 1) + 1):
+            if res[t, c] > res[pk, c]:
+                pk = t
+        p1 = res[pk, c]
+        if p1 <= 0:
+            continue
+        # The first part's ends at half maximum (integer rows where it stays above).
+        a1 = pk
+        while a1 > 0 and res[a1 - 1, c] >= 0.5 * p1:
+            a1 -= 1
+        b1 = pk
+        while b1 < H - 1 and res[b1 + 1, c] >= 0.5 * p1:
+            b1 += 1
+        best = -1
+        bside = 0
+        bval = 0.0
+        for side in range(2):
+            lo = a1 - rr if side == 0 else b1 + 1
+            hi = a1 - 1 if side == 0 else b1 + rr
+            for t in range(max(lo, 0), min(hi, H - 1) + 1):
+                if res[t, c] > bval:
+                    bval = res[t, c]
+                    best = t
+                    bside = side
+        if best < 0 or bval < level * p1:
+            continue
+        p2 = bval
+        # The gap: between the parts the residual falls below half of the smaller peak.
+        dip = 1e30
+        g0 = best + 1 if bside == 0 else b1 + 1
+        g1 = a1 - 1 if bside == 0 else best - 1
+        for t in range(g0, g1 + 1):
+            dip = min(dip, res[t, c])
+        if g1 < g0 or dip >= 0.5 * min(p1, p2):
+            continue
+        a2 = best
+        while a2 > 0 and res[a2 - 1, c] >= 0.5 * p2:
+            a2 -= 1
+        b2 = best
+        while b2 < H - 1 and res[b2 + 1, c] >= 0.5 * p2:
+            b2 += 1
+        if (bside == 0 and b2 >= a1) or (bside == 1 and a2 <= b1):
+            continue
+        # Sub-pixel ends: linear interpolation to half the part's own peak.
+        pu = p2 if bside == 0 else p1
+        pl = p1 if bside == 0 else p2
+        ia0, ib0 = (a2, b2) if bside == 0 else (a1, b1)   # the upper part's rows
+        ja0, jb0 = (a1, b1) if bside == 0 else (a2, b2)   # the lower part's
+        top_a = _run_end(res, ia0, c, -1, 0.5 * pu)
+        bot_a = _run_end(res, ib0, c, 1, 0.5 * pu)
+        top_b = _run_end(res, ja0, c, -1, 0.5 * pl)
+        bot_b = _run_end(res, jb0, c, 1, 0.5 * pl)
+        if bot_b - top_a > max_width:
+            continue
+        # The larger part holds the centre, half a band from its outer end.
+        wa = bot_a - top_a
+        wb = bot_b - top_b
+        if wa > wb + min_diff_px:
+            out[q] = top_a + 0.5 * h
+        elif wb > wa + min_diff_px:
+            out[q] = bot_b - 0.5 * h
+        # as large: the centre lies at the cut, unknown
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _drop_kinks(row_px, half, max_dev):
     """``row_px`` with NaN where a found row lies more than ``max_dev`` rows from the median of
     the found rows in columns c − half … c + half (itself included; at least half + 1 of them)."""
@@ -1066,6 +1167,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  kink_px: float = 1.0, kink_half_px: int = 2,
                  centre_same_curve: bool = True, cut_width: float = 0.9,
                  cut_ratio: float = 3.0, cut_dn: float = 3.0, cut_window_px: int = 4,
+                 split_level: float = 0.6, split_reach: float = 0.75,
+                 split_diff_px: float = 0.25,
                  _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
 
@@ -1214,6 +1317,19 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         candidates only (not the low-level whole bands). 30 frames at 640×480 (with
         ``centre_same_curve``): recall within 1 px walk 0.965 → 0.967, objects 0.977 → 0.979,
         planes 0.981 → 0.985; false columns 2.00 → 1.84 %, 1.47 → 1.26 %, 1.33 → 0.97 %.
+    split_level, split_reach, split_diff_px : keyword-only
+        A band split over two surfaces by an occluding edge (a board's front and the wall
+        behind it, the subject's outline): a narrow candidate that is not a whole band at a low
+        level (see ``low_level``) is still taken where a second bright run of the residual lies
+        beyond a dark gap — its peak at least ``split_level`` of the first's (default 0.6; 0:
+        no such test; 0.3 takes more residue of motion as a part at 320×240), within ``split_reach`` band heights beyond the first run's end (default
+        0.75), the two together at most ``max_width`` band heights tall. The band's centre lies
+        in the larger part (wider at half its own maximum by more than ``split_diff_px``,
+        default 0.25 px; as wide: unknown, refused), half a band height from that part's outer
+        end (:func:`_split_centre`). 60 frames at 640×480 (2 s captures, walk and objects):
+        recall within 1 px walk 0.9600 → 0.9622, objects 0.9707 → 0.9730, false columns
+        2.10 → 2.12 %, 1.60 → 1.63 %; 12 frames at 320×240: walk 0.936 → 0.941, objects
+        0.961 → 0.965, false columns 5.4 → 5.2 %, 3.9 → 3.7 %.
     xor_tol_px : int, keyword-only
         Tolerance of "the same place" of the mask XOR, pixels (default 1).
     height_px : float, keyword-only
@@ -1265,7 +1381,9 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("residual_asymmetry", residual_asymmetry), ("motion_dn", motion_dn),
                     ("own_residual", own_residual), ("edge_width_tol", edge_width_tol),
                     ("edge_shift_px", edge_shift_px), ("kink_px", kink_px),
-                    ("cut_width", cut_width), ("cut_ratio", cut_ratio), ("cut_dn", cut_dn)):
+                    ("cut_width", cut_width), ("cut_ratio", cut_ratio), ("cut_dn", cut_dn),
+                    ("split_level", split_level), ("split_reach", split_reach),
+                    ("split_diff_px", split_diff_px)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
@@ -1344,6 +1462,16 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                 whole = (w1 >= float(low_width) * h) & (w1 <= float(max_width) * h)
                 bad[ni[~whole]] = True
                 mid_low[ni[whole]] = 0.5 * (t1[whole] + b1[whole])
+                if split_level > 0 and (~whole).any():
+                    # Not whole: a band cut by an edge; split over two surfaces, its centre
+                    # is known from the larger part.
+                    si = ni[~whole]
+                    sc = _split_centre(rs, rr[si], cc[si], h, float(split_reach) * h,
+                                       float(split_level), float(max_width) * h,
+                                       float(split_diff_px))
+                    ok = np.isfinite(sc)
+                    bad[si[ok]] = False
+                    mid_low[si[ok]] = sc[ok]
             rr, cc, mid_low = rr[~bad], cc[~bad], mid_low[~bad]
         src = np.zeros(len(rr), np.int8)   # 0: the residual's candidate, 1: the frame's own
         if r2 is not None and len(r2):
