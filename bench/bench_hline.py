@@ -13,7 +13,16 @@ shadow) split by the subject's mask (``gt/ir_mask``):
   ``--tol`` of the truth after the peaks, the motion check, the saturation and band-shape
   tests, the curve length, and the final choice (``found_anywhere``: any row found there);
 * milliseconds per frame of ``locate_hline`` (wall clock, the calling thread; ``hline_candidates``
-  apart).
+  apart);
+* the issue's figures (``evaluate.hline_metrics``: recall within 1 px of the first lit crossing,
+  false found columns; ``evaluate.hline_geometric_metrics``) over all columns, and split by
+  ``evaluate.hline_plain_columns``: ``plain`` columns (the band on one surface, no depth step
+  or fold inside it, a whole lit band) and ``hard`` ones (a band split over two surfaces, cut to
+  a few lit rows, stretched over a fold), where the image does not fix the centre to a pixel;
+  with, for the misses of each part, the stage that lost them (``lost_*``: no candidate within
+  1.5 rows after the peaks, the motion test, the band-shape tests, the curves; ``path``: a
+  candidate was left but no row chosen; ``centre``: a row chosen, its centre more than 1 px
+  off).
 
 The last line printed is one JSON object with everything.
 
@@ -33,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from irdepth import hline as hl
+from irdepth import evaluate as ev
 from irdepth.evaluate import hline_part_counts
 from irdepth.recording import Recording
 
@@ -59,6 +69,12 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
     st["fg_anywhere"] = 0
     t_loc = 0.0
     n_loc = 0
+    rig = rec.rig
+    rays = rig.ir_camera.ray_grid()
+    betas = rec.gt_hplane()
+    acc = dict(found=[], true=[], plain=[], xr=[], xc=[])
+    lost = {part: dict.fromkeys(("peaks", "motion", "shape", "curves", "path", "centre"), 0)
+            for part in ("plain", "hard")}
     for i in range(1, n - 1, stride):
         laser = rec.gt_extra_mask("ir_laser", i)
         truth = band_truth(laser, rec.gt_ir_mask(i))
@@ -83,6 +99,31 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
             st[f"fg_{s}"] += int(hit[cols].sum())
         st["fg_final"] += int((np.abs(row[cols] - cen) <= tol_px).sum())
         st["fg_anywhere"] += int(np.isfinite(row[cols]).sum())
+        # The figures, on plain and hard columns.
+        z = rec.gt_ir_depth_m(i)
+        W = laser.shape[1]
+        t = ev.true_hline_rows(z, rays, rig.my_m, float(betas[i]), laser)
+        plain = ev.hline_plain_columns(z, laser, t)
+        xr, xc = ev.true_hline_crossings(z, rays, rig.my_m, float(betas[i]))
+        acc["xr"].append(xr)
+        acc["xc"].append(xc + len(acc["found"]) * W)
+        acc["found"].append(row)
+        acc["true"].append(t)
+        acc["plain"].append(plain)
+        miss = np.isfinite(t) & ~(np.abs(row - t) <= 1.0)
+        left = np.ones(W, bool)   # misses not yet attributed to a stage
+        for s in STAGES[:-1]:
+            rr, cc = trace.get(s, (np.zeros(0, np.int64), np.zeros(0, np.int64)))
+            near = np.zeros(W, bool)
+            ok = np.abs(rr - t[cc]) <= 1.5          # NaN: no true line in the column
+            near[cc[ok]] = True
+            gone = miss & left & ~near
+            left &= ~gone
+            for part, sel in (("plain", plain), ("hard", ~plain)):
+                lost[part][s] += int((gone & sel).sum())
+        for part, sel in (("plain", plain), ("hard", ~plain)):
+            lost[part]["path"] += int((miss & left & sel & ~np.isfinite(row)).sum())
+            lost[part]["centre"] += int((miss & left & sel & np.isfinite(row)).sum())
         pc = hline_part_counts(row, laser, rec.gt_ir_mask(i), tol_px=tol_px)
         for k in ("bg_cols", "bg_hit", "found", "false"):
             st[k] += pc[k]
@@ -95,6 +136,18 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
                fg_found_anywhere=round(st["fg_anywhere"] / f, 4),
                fg_cols=st["fg_cols"], bg_cols=st["bg_cols"],
                locate_ms=round(1000.0 * t_loc / max(n_loc, 1), 2))
+    F, T = np.concatenate(acc["found"]), np.concatenate(acc["true"])
+    P = np.concatenate(acc["plain"])
+    hard = np.isfinite(T) & ~P
+    out["hline"] = ev.hline_metrics(F, T)
+    out["hline_geometric"] = ev.hline_geometric_metrics(F, np.concatenate(acc["xr"]),
+                                                        np.concatenate(acc["xc"]))
+    out["hline_plain"] = dict(ev.hline_metrics(np.where(P, F, np.nan), np.where(P, T, np.nan)),
+                              lost=lost["plain"])
+    out["hline_hard"] = dict(ev.hline_metrics(np.where(hard, F, np.nan),
+                                              np.where(hard, T, np.nan)), lost=lost["hard"])
+    out["hline_hard"]["share_of_true"] = float(hard.sum() / max(np.isfinite(T).sum(), 1))
+    out["hline_found_no_true"] = int((np.isfinite(F) & ~np.isfinite(T)).sum())
     return out
 
 
@@ -144,6 +197,14 @@ def main(argv=None) -> int:
         print(f"{p.name}: fg {r['fg_recall']:.3f}  bg {r['bg_recall']:.3f}  false "
               f"{100 * r['false']:.2f} %  stages {r['fg_stages']}  anywhere "
               f"{r['fg_found_anywhere']:.3f}  {r['locate_ms']:.1f} ms/frame", flush=True)
+        for name in ("hline", "hline_plain", "hline_hard"):
+            m = r[name]
+            print(f"  {name:12s} recall {m['recall']:.4f}  false {100 * m['false_fraction']:.2f} %"
+                  f"  n_true {m['n_true']}  n_found {m['n_found']}"
+                  + (f"  lost {m['lost']}" if "lost" in m else ""), flush=True)
+        print(f"  hard columns {100 * r['hline_hard']['share_of_true']:.1f} % of true;  "
+              f"geometric false {100 * r['hline_geometric']['false_fraction']:.2f} %;  found "
+              f"where no true line {r['hline_found_no_true']}", flush=True)
     print(json.dumps(results))
     return 0
 

@@ -881,3 +881,68 @@ def vline_precision_metrics(found_rows, found_cols, found_pol, true_rows, true_c
     n_false = int((dist > tol_px).sum())
     return dict(n_found=int(len(fr)), n_false=n_false,
                 false_fraction=n_false / len(fr) if len(fr) else 0.0)
+
+
+def hline_plain_columns(depth_m: np.ndarray, laser_lit: np.ndarray, true_rows: np.ndarray, *,
+                        height_px: float = 7.5, max_jump: float = 0.01,
+                        max_fold: float = 0.002, min_lit: float = 0.6,
+                        max_lit: float = 1.6) -> np.ndarray:
+    """Columns whose true H-line lies on one plain surface: where a centre is well defined.
+
+    Beside :func:`hline_metrics`, to tell the detector's misses from the truth's hard cases.
+    In a column with a true line (:func:`true_hline_rows`), the band is *plain* when the rows
+    within ⌈height_px/2⌉ + 1 of the true row all hold a surface (depth > 0) with no depth step
+    (relative change between neighbouring rows at most ``max_jump``) and no fold (relative
+    second difference at most ``max_fold``: a book's front turning into its top), and the lit
+    pixels (``gt/ir_laser``) within ``height_px`` + 1 rows of it are one run of
+    ``min_lit``–``max_lit`` band heights. Elsewhere (a band split over two surfaces, cut by an
+    occluding edge or a shadow to a few lit rows, stretched over a grazing fold) the image does
+    not fix the plane's crossing to a pixel, whatever the detector.
+
+    Parameters
+    ----------
+    depth_m : ndarray (H, W)
+        True depth, 0 where no surface.
+    laser_lit : ndarray (H, W) bool
+        Pixels lit by the laser band (``gt/ir_laser``).
+    true_rows : ndarray (W,)
+        The true line (:func:`true_hline_rows`), NaN where none.
+    height_px : float
+        Band height, pixels (default 7.5).
+    max_jump, max_fold, min_lit, max_lit : float
+        The thresholds above (defaults 0.01, 0.002, 0.6, 1.6).
+
+    Returns
+    -------
+    ndarray (W,) bool
+        True where the column has a true line on a plain surface.
+    """
+    z = np.asarray(depth_m, np.float64)
+    lit = np.asarray(laser_lit, bool)
+    t = np.asarray(true_rows, np.float64)
+    H, W = z.shape
+    out = np.zeros(W, bool)
+    cols = np.flatnonzero(np.isfinite(t))
+    if not len(cols):
+        return out
+    r0 = np.clip(np.rint(t[cols]).astype(np.int64), 0, H - 1)
+    k = int(np.ceil(0.5 * height_px)) + 1
+    rr = r0[:, None] + np.arange(-k, k + 1)[None, :]
+    inside = (rr >= 0) & (rr < H)
+    zw = np.where(inside, z[np.clip(rr, 0, H - 1), cols[:, None]], np.nan)
+    ok = np.where(inside, zw > 0, True).all(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d1 = np.abs(np.diff(zw, axis=1)) / zw[:, :-1]
+        d2 = np.abs(np.diff(zw, 2, axis=1)) / zw[:, 1:-1]
+    ok &= ~(d1 > max_jump).any(axis=1) & ~(d2 > max_fold).any(axis=1)
+    kl = int(np.ceil(height_px)) + 1
+    rl = r0[:, None] + np.arange(-kl, kl + 1)[None, :]
+    lw = np.where((rl >= 0) & (rl < H), lit[np.clip(rl, 0, H - 1), cols[:, None]], False)
+    n_lit = lw.sum(axis=1)
+    idx = np.arange(lw.shape[1])[None, :]
+    first = np.where(lw, idx, lw.shape[1]).min(axis=1)
+    last = np.where(lw, idx, -1).max(axis=1)
+    ok &= (n_lit > 0) & (last - first + 1 == n_lit)
+    ok &= (n_lit >= min_lit * height_px) & (n_lit <= max_lit * height_px)
+    out[cols] = ok
+    return out

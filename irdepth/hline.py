@@ -1091,6 +1091,25 @@ def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px):
 
 
 @numba.njit(cache=True, nogil=True)
+def _drop_between(row_px, min_step, max_dev):
+    """``row_px`` with NaN where a found row lies between its two neighbours' (columns c − 1 and
+    c + 1, both found) that differ by more than ``min_step`` rows, more than ``max_dev`` rows
+    from each: the column of a step of the line, whose pixels straddle the two surfaces."""
+    W = row_px.shape[0]
+    out = row_px.copy()
+    for c in range(1, W - 1):
+        v = row_px[c]
+        a = row_px[c - 1]
+        b = row_px[c + 1]
+        if not (np.isfinite(v) and np.isfinite(a) and np.isfinite(b)):
+            continue
+        if abs(a - b) > min_step and min(abs(v - a), abs(v - b)) > max_dev \
+                and min(a, b) < v < max(a, b):
+            out[c] = np.nan
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _drop_kinks(row_px, half, max_dev):
     """``row_px`` with NaN where a found row lies more than ``max_dev`` rows from the median of
     the found rows in columns c − half … c + half (itself included; at least half + 1 of them)."""
@@ -1168,7 +1187,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  centre_same_curve: bool = True, cut_width: float = 0.9,
                  cut_ratio: float = 3.0, cut_dn: float = 3.0, cut_window_px: int = 4,
                  split_level: float = 0.6, split_reach: float = 0.75,
-                 split_diff_px: float = 0.25,
+                 split_diff_px: float = 0.25, step_px: float = 2.0,
                  _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
 
@@ -1317,6 +1336,13 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         candidates only (not the low-level whole bands). 30 frames at 640×480 (with
         ``centre_same_curve``): recall within 1 px walk 0.965 → 0.967, objects 0.977 → 0.979,
         planes 0.981 → 0.985; false columns 2.00 → 1.84 %, 1.47 → 1.26 %, 1.33 → 0.97 %.
+    step_px : float, keyword-only
+        With ``kink_px``: a found centre that lies between its two neighbours' (columns c ± 1)
+        where those differ by more than ``step_px`` rows (default 2; 0: no such test), more than
+        ``kink_px`` from each, is dropped: the column of a step of the line (a vertical
+        occluding edge), whose pixels straddle the two surfaces (60 frames at 640×480: false
+        columns walk 2.12 → 2.10 %, objects 1.63 → 1.62 %; 12 frames at 320×240: 5.2 → 5.1 %,
+        3.7 → 3.6 %; recall −0.01 point).
     split_level, split_reach, split_diff_px : keyword-only
         A band split over two surfaces by an occluding edge (a board's front and the wall
         behind it, the subject's outline): a narrow candidate that is not a whole band at a low
@@ -1383,7 +1409,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("edge_shift_px", edge_shift_px), ("kink_px", kink_px),
                     ("cut_width", cut_width), ("cut_ratio", cut_ratio), ("cut_dn", cut_dn),
                     ("split_level", split_level), ("split_reach", split_reach),
-                    ("split_diff_px", split_diff_px)):
+                    ("split_diff_px", split_diff_px), ("step_px", step_px)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
@@ -1590,6 +1616,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         _trace["final"] = (cols.copy(), rows.copy(), t5, b5, out[cols].copy(), srcs.copy())
     if kink_px > 0:
         out = _drop_kinks(out, int(kink_half_px), float(kink_px))
+        if step_px > 0:
+            out = _drop_between(out, float(step_px), float(kink_px))
     return HLine(row_px=out)
 
 

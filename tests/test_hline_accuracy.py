@@ -183,6 +183,70 @@ def test_a_band_cut_by_an_edge_is_centred_from_its_intact_end():
     np.testing.assert_allclose(199.0 - flipped, 100.25, atol=0.02)
 
 
+def _split_frames(centre=100.0, gap=(98.5, 100.5), amp_upper=60.0, amp_lower=60.0, h=7.5,
+                  n_rows=200, n_cols=64):
+    """An occluding edge at row ``gap[0]`` (a bright near surface above, a dim far one below)
+    splits this frame's band (centre ``centre``): its part above the edge on the near surface,
+    its part below ``gap[1]`` on the far one, the rows between in the edge's laser shadow."""
+    scene = np.where(np.arange(n_rows)[:, None] < gap[0], 120.0, 50.0) * np.ones((1, n_cols))
+    cur = (scene + _band_rows(n_rows, centre - h / 2, gap[0], amp_upper)
+           + _band_rows(n_rows, gap[1], centre + h / 2, amp_lower))
+    prev = scene + _band_rows(n_rows, 30 - h / 2, 30 + h / 2, 60.0)
+    nxt = scene + _band_rows(n_rows, 170 - h / 2, 170 + h / 2, 60.0)
+    return [f.astype(np.float32) for f in (prev, cur, nxt)]
+
+
+def test_a_band_split_by_an_edge_is_centred_from_its_larger_part():
+    # 2.25 rows of the band above the edge, 3.25 below the shadow: both narrower than half a
+    # band, refused without the split test; the centre is half a band from the lower part's
+    # bottom (measured 99.92: the half-maximum end of a box-sampled edge, 0.08 short)
+    frames = _split_frames()
+    found = _locate3(frames)
+    assert np.isfinite(found).all()
+    np.testing.assert_allclose(found, 100.0, atol=0.1)
+    assert not np.isfinite(_locate3(frames, split_level=0)).any()
+    # upside down: the larger part above, the centre half a band below its top
+    flipped = _locate3([f[::-1].copy() for f in frames])
+    np.testing.assert_allclose(199.0 - flipped, 100.0, atol=0.1)
+    # a partner part at half the peak (less than split_level 0.6) is not taken for the band's
+    assert not np.isfinite(_locate3(_split_frames(amp_lower=30.0))).any()
+
+
+def test_the_column_between_two_levels_of_a_step_is_dropped():
+    # a vertical occluding edge: the line steps from row 100 to 104; the column on the edge
+    # straddles both surfaces, its band half-way (row 102), true to neither
+    n_rows, n_cols, h = 200, 64, 7.5
+    scene = np.full((n_rows, n_cols), 60.0)
+    cur = scene.copy()
+    cur[:, :32] += _band_rows(n_rows, 100 - h / 2, 100 + h / 2, 50.0)
+    cur[:, 33:] += _band_rows(n_rows, 104 - h / 2, 104 + h / 2, 50.0)
+    cur[:, 32:33] += _band_rows(n_rows, 102 - h / 2, 102 + h / 2, 50.0)
+    frames = [f.astype(np.float32) for f in (scene + _band_rows(n_rows, 26, 34, 50.0), cur,
+                                               scene + _band_rows(n_rows, 166, 174, 50.0))]
+    found = _locate3(frames)
+    assert np.isnan(found[32])
+    assert np.isfinite(np.delete(found, 32)).all()
+    np.testing.assert_allclose(_locate3(frames, step_px=0)[32], 102.0, atol=0.05)
+
+
+def test_plain_columns_are_a_whole_band_on_one_surface():
+    h, n_rows = 7.5, 60
+    z = np.full((n_rows, 6), 3.0)
+    lit = np.zeros((n_rows, 6), bool)
+    lit[27:35] = True                                 # 8 lit rows about row 30.5
+    true = np.full(6, 30.5)
+    z[:, 1] = np.where(np.arange(n_rows) < 31, 3.0, 3.5)   # a depth step inside the band
+    z[:, 2] = 3.0 + 0.01 * np.maximum(np.arange(n_rows) - 30, 0)   # a fold (front → top)
+    lit[30:35, 3] = False                             # cut to 3 lit rows
+    lit[31, 4] = False                                # two runs
+    true[5] = np.nan                                  # no line
+    plain = ev.hline_plain_columns(z, lit, true, height_px=h)
+    assert plain.tolist() == [True, False, False, False, False, False]
+    # a slanted plane (depth linear along the column) is plain
+    z[:, 2] = 3.0 + 0.01 * np.arange(n_rows)
+    assert ev.hline_plain_columns(z, lit, true, height_px=h)[2]
+
+
 def test_a_step_between_surfaces_does_not_pull_the_centres_beside_it():
     n_rows, n_cols, h = 200, 64, 7.5
     scene = np.full((n_rows, n_cols), 60.0)
