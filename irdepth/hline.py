@@ -1187,7 +1187,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  centre_same_curve: bool = True, cut_width: float = 0.9,
                  cut_ratio: float = 3.0, cut_dn: float = 3.0, cut_window_px: int = 4,
                  split_level: float = 0.6, split_reach: float = 0.75,
-                 split_diff_px: float = 0.25, step_px: float = 2.0,
+                 split_diff_px: float = 0.25, step_px: float = 2.0, intact_px: float = 3.0,
                  _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
 
@@ -1336,6 +1336,13 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         candidates only (not the low-level whole bands). 30 frames at 640×480 (with
         ``centre_same_curve``): recall within 1 px walk 0.965 → 0.967, objects 0.977 → 0.979,
         planes 0.981 → 0.985; false columns 2.00 → 1.84 %, 1.47 → 1.26 %, 1.33 → 0.97 %.
+    intact_px : float, keyword-only
+        The cut test's intact end must be the band's own: ``intact_px`` rows beyond it
+        (default 3; 0: no such test) the residual is below ``low_level`` of the peak. Else
+        the band goes on there, dimmer (a book's front turning into its top, lit at grazing),
+        and the step at the other end is not a cut: the centre stays the centroid (60 frames
+        at 640×480: found columns more than 3 px off walk 1.03 → 0.92 %, objects 0.71 → 0.59 %;
+        recall +0.03 point; unchanged on the 30-frame captures of ``bench_features``).
     step_px : float, keyword-only
         With ``kink_px``: a found centre that lies between its two neighbours' (columns c ± 1)
         where those differ by more than ``step_px`` rows (default 2; 0: no such test), more than
@@ -1409,7 +1416,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("edge_shift_px", edge_shift_px), ("kink_px", kink_px),
                     ("cut_width", cut_width), ("cut_ratio", cut_ratio), ("cut_dn", cut_dn),
                     ("split_level", split_level), ("split_reach", split_reach),
-                    ("split_diff_px", split_diff_px), ("step_px", step_px)):
+                    ("split_diff_px", split_diff_px), ("step_px", step_px),
+                    ("intact_px", intact_px)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
@@ -1604,6 +1612,19 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                                                   int(cut_window_px))
                     top_cut = (g_top > float(cut_ratio) * g_bot) & (g_top > float(cut_dn))
                     bot_cut = (g_bot > float(cut_ratio) * g_top) & (g_bot > float(cut_dn))
+                    if intact_px > 0:
+                        # The intact end must be the band's own: beyond it the residual falls
+                        # below low_level of the peak (else the band goes on, dimmer, over a
+                        # fold: a book's front turning into its top).
+                        cc_ = cols[ci]
+                        rr_ = rows[ci]
+                        pk = np.max(rc[np.clip(rr_[None, :] + np.arange(-3, 4)[:, None], 0,
+                                               H - 1), cc_[None, :]], axis=0)
+                        d = float(intact_px)
+                        below = rc[np.clip(np.ceil(b5 + d).astype(np.int64), 0, H - 1), cc_]
+                        above = rc[np.clip(np.floor(t5 - d).astype(np.int64), 0, H - 1), cc_]
+                        top_cut &= below < float(low_level) * pk
+                        bot_cut &= above < float(low_level) * pk
                     out[cols[ci[top_cut]]] = b5[top_cut] - 0.5 * h
                     out[cols[ci[bot_cut]]] = t5[bot_cut] + 0.5 * h
         # A band whose brightness steps inside it: the middle of its extent.

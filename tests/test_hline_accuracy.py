@@ -247,6 +247,18 @@ def test_plain_columns_are_a_whole_band_on_one_surface():
     assert ev.hline_plain_columns(z, lit, true, height_px=h)[2]
 
 
+def test_a_band_going_on_dimmer_past_its_end_is_not_taken_for_a_cut_one():
+    # the cut band of the test above, going on below at a fifth of its brightness (over a
+    # fold, a book's front into its top): the bottom end is not the band's own, the centre
+    # stays the centroid (measured 101.62, as without the cut test); taken for cut: 100.5
+    frames = _cut_frames()
+    frames[1] = frames[1] + _band_rows(200, 104.0, 109.0, 12.0).astype(np.float32)
+    found = _locate3(frames)
+    np.testing.assert_allclose(found, _locate3(frames, cut_width=0.0), atol=1e-6)
+    np.testing.assert_allclose(found, 101.62, atol=0.05)
+    np.testing.assert_allclose(_locate3(frames, intact_px=0.0), 100.5, atol=0.05)
+
+
 def test_a_step_between_surfaces_does_not_pull_the_centres_beside_it():
     n_rows, n_cols, h = 200, 64, 7.5
     scene = np.full((n_rows, n_cols), 60.0)
@@ -294,12 +306,14 @@ def test_geometric_crossings_hold_every_first_lit_crossing(scenes):
 
 
 @pytest.mark.parametrize("name, recall, false1, false3, geo1", [
-    # measured: objects recall 0.952, false 4.6 % (1 px), 2.0 % (3 px), geometric 3.9 %;
-    #           walk 0.927, 5.7 %, 2.4 %, 4.8 %
-    # (before the cut test, the curve-only centre smoothing, link_gap_px 4 and kink_px 1:
-    #  objects 0.951, 4.9 %, 2.0 %, 4.3 %; walk 0.924, 6.3 %, 2.7 %, 5.4 %)
-    ("objects", 0.94, 0.05, 0.023, 0.043),
-    ("walk", 0.915, 0.062, 0.028, 0.053),
+    # measured: objects recall 0.958, false 4.3 % (1 px), 2.0 % (3 px), geometric 3.6 %;
+    #           walk 0.932, 5.3 %, 2.4 %, 4.5 %
+    # (before the split-band and step tests: objects 0.952, 4.6 %, 2.0 %, 3.9 %;
+    #  walk 0.927, 5.7 %, 2.4 %, 4.8 %; before the cut test, the curve-only centre
+    #  smoothing, link_gap_px 4 and kink_px 1: objects 0.951, 4.9 %, 2.0 %, 4.3 %;
+    #  walk 0.924, 6.3 %, 2.7 %, 5.4 %)
+    ("objects", 0.95, 0.046, 0.023, 0.039),
+    ("walk", 0.925, 0.056, 0.027, 0.048),
 ])
 def test_hline_figures_320(scenes, name, recall, false1, false3, geo1):
     rec, cands = scenes[name]
@@ -312,6 +326,34 @@ def test_hline_figures_320(scenes, name, recall, false1, false3, geo1):
     assert f["g1"]["n_false"] <= f["m1"]["n_found"] - f["m1"]["n_hit"]
     assert f["g3"]["n_false"] <= f["g1"]["n_false"]
     assert f["m1"]["median_error_px"] <= 0.1, f["m1"]
+
+
+@pytest.mark.parametrize("name, recall, false1, hard_share", [
+    # measured: objects plain recall 0.990, false 0.8 %, hard columns 30 % of the true ones
+    # (recall there 0.88, false 7.1 %); walk 0.985, 0.7 %, 31 % (0.81, 11.1 %). At 320×240 the
+    # 7.5-row band spans twice the scene it does at 640×480 (8 % hard columns there).
+    ("objects", 0.985, 0.012, 0.35),
+    ("walk", 0.98, 0.011, 0.35),
+])
+def test_hline_figures_on_plain_columns_320(scenes, name, recall, false1, hard_share):
+    """The issue's goals (recall >= 0.98, false <= 1 %) hold where the band lies whole on one
+    surface (``evaluate.hline_plain_columns``); the rest are a band split over two surfaces,
+    cut to a few rows or stretched over a fold."""
+    rec, cands = scenes[name]
+    rig = rec.rig
+    rays = rig.ir_camera.ray_grid()
+    found, true, plain = [], [], []
+    for i in range(1, rec.n_ir - 1):
+        found.append(locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
+                                  next_response=cands[i + 1][1]).row_px)
+        z, lit = rec.gt_ir_depth_m(i), rec.gt_extra_mask("ir_laser", i)
+        true.append(ev.true_hline_rows(z, rays, rig.my_m, float(rec.gt_hplane()[i]), lit))
+        plain.append(ev.hline_plain_columns(z, lit, true[-1]))
+    f, t, p = np.concatenate(found), np.concatenate(true), np.concatenate(plain)
+    m = ev.hline_metrics(np.where(p, f, np.nan), np.where(p, t, np.nan))
+    assert m["recall"] >= recall, m
+    assert m["false_fraction"] <= false1, m
+    assert (np.isfinite(t) & ~p).sum() <= hard_share * np.isfinite(t).sum()
 
 
 def test_geometric_metrics_counts_by_hand():
