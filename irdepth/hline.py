@@ -38,7 +38,9 @@ speed). The stage is split so that a streaming pipeline can hold a few frames' e
      there); one narrower than ``min_width`` at half maximum is a band cut by an occluding edge
      or a shadow — refused, its centre is unknown — unless at a low level (``low_level`` of the
      peak) it is a whole band whose brightness steps inside it (where the wall meets the floor):
-     that one's centre is the middle of its low-level run.
+     that one's centre is the middle of its low-level run; or unless it is one of the two parts
+     of a band that an occluding edge splits over two surfaces (a second bright run beyond a
+     dark gap): its centre is half a band height from the larger part's outer end.
    * **Curves and one row per column.** Candidates are linked along the columns into curves
      (across ``link_gap_px`` columns, and ``bridge_gap_px`` on the same row: the dark gaps
      between books); then the choice of one row per column is a shortest path (Viterbi) over
@@ -64,11 +66,15 @@ speed). The stage is split so that a streaming pipeline can hold a few frames' e
 Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480, offline): recall
 within 1 px / false found columns 0.969 / 1.8 % (walk), 0.979 / 1.2 % (objects), 0.985 / 1.0 %
 (planes); against every crossing of the laser plane with a surface
-(``evaluate.hline_geometric_metrics``) false 1.5 / 1.0 / 0.8 %. What is left: the bookshelf
-(about half of the misses and of the false columns in every scene: bands split over a book's
-thin top face and its front, or over two surfaces a few rows apart, and the book's edges, where
-the row smoothing mixes the two sides), bands cut to less than half (refused), the moving
-subject's outline.
+(``evaluate.hline_geometric_metrics``) false 1.5 / 1.0 / 0.8 %. On 2 s captures (60 frames,
+``bench/bench_hline.py``) 0.962 / 2.1 % (walk), 0.973 / 1.6 % (objects). Split by
+``evaluate.hline_plain_columns``: where the band lies whole on one surface (92–93 % of the true
+columns at 640×480) recall 0.989 / 0.992 and false 0.3 / 0.2 % — the issue's goals; the rest
+(a depth step inside the band: the bookshelf's boards and books, the subject's outline; a fold:
+a book's front turning into its top; a band cut to a few lit rows) recall 0.66 / 0.72, false
+15–18 %, where the image does not fix the plane's crossing to a pixel. Found where the truth
+has no line at all: 0.6 % of found columns (the last column of a surface at a vertical edge,
+which the truth's laser mask leaves unlit).
 
 Frames are normalised to float32 on an 8-bit scale (uint8 as is, uint16 × 255/65535, float
 taken as already on that scale), so thresholds are in 8-bit digital numbers (DN) whatever the
@@ -1002,7 +1008,7 @@ def _run_end(res, r, c, sign, half):
 
 
 @numba.njit(cache=True, nogil=True)
-def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px):
+def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px, min_part):
     """The centre of a band that an occluding edge splits into two parts, one on each surface.
 
     Where an occluding edge crosses the band (a board's front and the wall behind it), the band
@@ -1014,8 +1020,9 @@ def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px):
     largest value within ±h/2 rows) at half maximum, a second run beyond a gap whose peak is
     at least ``level`` of the first's (searched up to ``reach`` rows beyond each end; between
     the two, the residual falls below half of the smaller peak), the two together at most
-    ``max_width`` rows tall, one of them wider by more than ``min_diff_px``. Returns (N,)
-    float64: the centre, NaN where no such pair.
+    ``max_width`` rows tall, one of them wider by more than ``min_diff_px`` and at least
+    ``min_part`` rows wide (a part narrower than half a band need not hold its surface's
+    centre). Returns (N,) float64: the centre, NaN where no such pair.
     """
     H = res.shape[0]
     n = rows.shape[0]
@@ -1082,9 +1089,9 @@ def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px):
         # The larger part holds the centre, half a band from its outer end.
         wa = bot_a - top_a
         wb = bot_b - top_b
-        if wa > wb + min_diff_px:
+        if wa > wb + min_diff_px and wa >= min_part:
             out[q] = top_a + 0.5 * h
-        elif wb > wa + min_diff_px:
+        elif wb > wa + min_diff_px and wb >= min_part:
             out[q] = bot_b - 0.5 * h
         # as large: the centre lies at the cut, unknown
     return out
@@ -1186,7 +1193,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  kink_px: float = 1.0, kink_half_px: int = 2,
                  centre_same_curve: bool = True, cut_width: float = 0.9,
                  cut_ratio: float = 3.0, cut_dn: float = 3.0, cut_window_px: int = 4,
-                 split_level: float = 0.6, split_reach: float = 0.75,
+                 split_level: float = 0.6, split_reach: float = 0.75, split_part: float = 0.4,
                  split_diff_px: float = 0.25, step_px: float = 2.0, intact_px: float = 3.0,
                  _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
@@ -1350,7 +1357,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         occluding edge), whose pixels straddle the two surfaces (60 frames at 640×480: false
         columns walk 2.12 → 2.10 %, objects 1.63 → 1.62 %; 12 frames at 320×240: 5.2 → 5.1 %,
         3.7 → 3.6 %; recall −0.01 point).
-    split_level, split_reach, split_diff_px : keyword-only
+    split_level, split_reach, split_diff_px, split_part : keyword-only
         A band split over two surfaces by an occluding edge (a board's front and the wall
         behind it, the subject's outline): a narrow candidate that is not a whole band at a low
         level (see ``low_level``) is still taken where a second bright run of the residual lies
@@ -1358,8 +1365,10 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         no such test; 0.3 takes more residue of motion as a part at 320×240), within ``split_reach`` band heights beyond the first run's end (default
         0.75), the two together at most ``max_width`` band heights tall. The band's centre lies
         in the larger part (wider at half its own maximum by more than ``split_diff_px``,
-        default 0.25 px; as wide: unknown, refused), half a band height from that part's outer
-        end (:func:`_split_centre`). 60 frames at 640×480 (2 s captures, walk and objects):
+        default 0.25 px, and at least ``split_part`` band heights wide, default 0.4; else
+        unknown, refused), half a band height from that part's outer end
+        (:func:`_split_centre`; ``split_part`` 0 → 0.4: 14 frames of objects at 320×240, false
+        columns 4.0 → 3.8 %, nothing else changed). 60 frames at 640×480 (2 s captures, walk and objects):
         recall within 1 px walk 0.9600 → 0.9622, objects 0.9707 → 0.9730, false columns
         2.10 → 2.12 %, 1.60 → 1.63 %; 12 frames at 320×240: walk 0.936 → 0.941, objects
         0.961 → 0.965, false columns 5.4 → 5.2 %, 3.9 → 3.7 %.
@@ -1416,7 +1425,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("edge_shift_px", edge_shift_px), ("kink_px", kink_px),
                     ("cut_width", cut_width), ("cut_ratio", cut_ratio), ("cut_dn", cut_dn),
                     ("split_level", split_level), ("split_reach", split_reach),
-                    ("split_diff_px", split_diff_px), ("step_px", step_px),
+                    ("split_diff_px", split_diff_px), ("split_part", split_part),
+                    ("step_px", step_px),
                     ("intact_px", intact_px)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
@@ -1502,7 +1512,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     si = ni[~whole]
                     sc = _split_centre(rs, rr[si], cc[si], h, float(split_reach) * h,
                                        float(split_level), float(max_width) * h,
-                                       float(split_diff_px))
+                                       float(split_diff_px), float(split_part) * h)
                     ok = np.isfinite(sc)
                     bad[si[ok]] = False
                     mid_low[si[ok]] = sc[ok]
