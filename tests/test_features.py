@@ -35,10 +35,10 @@ W, H = 320, 240
 TOL = dict(
     hline640_recall=0.96,        # planes 640×480, 8 frames (measured 0.968; 0.983 on 30 frames)
     hline640_false=0.012,        # … false found columns (measured 0.009; 0.002 on 30 frames)
-    hline_recall=0.91,           # walk 320×240 (measured 0.925)
-    hline_false=0.07,            # … (measured 0.060; 0.208 for the frame alone)
-    hline_planes_recall=0.91,    # planes 320×240 (measured 0.929)
-    hline_planes_false=0.075,    # … (measured 0.065)
+    hline_recall=0.925,          # walk 320×240 (measured 0.940)
+    hline_false=0.06,            # … (measured 0.051; 0.208 for the frame alone)
+    hline_planes_recall=0.945,   # planes 320×240 (measured 0.962)
+    hline_planes_false=0.045,    # … (measured 0.032)
     hline_error_px=0.1,          # median |row − true row| (measured 0.05–0.065)
     vline_recall_interior=0.93,  # ≥ 3 px from the outline (measured 0.937; 0.960 without the
                                  # pattern-support filter: at 320×240 an arm is narrower than
@@ -189,14 +189,14 @@ def test_hline_planes_640_recall_at_least_96pct_false_at_most_1_2pct(planes640):
     assert m["median_error_px"] <= TOL["hline_error_px"], m
 
 
-def test_hline_walk_320_recall_at_least_91pct_false_at_most_7pct(walk):
+def test_hline_walk_320_recall_at_least_92_5pct_false_at_most_6pct(walk):
     m = _hline_metrics(walk)
     assert m["n_true"] > 2000
     assert m["recall"] >= TOL["hline_recall"], m
     assert m["false_fraction"] <= TOL["hline_false"], m
 
 
-def test_hline_planes_320_recall_at_least_91pct_false_at_most_7_5pct(planes):
+def test_hline_planes_320_recall_at_least_94_5pct_false_at_most_4_5pct(planes):
     m = _hline_metrics(planes)
     assert m["recall"] >= TOL["hline_planes_recall"], m
     assert m["false_fraction"] <= TOL["hline_planes_false"], m

@@ -44,18 +44,19 @@ def _measure(objects, **kw):
                 false=tot["false"] / max(tot["found"], 1))
 
 
-def test_fg_recall_at_least_0_77_false_at_most_1pct(objects):
+def test_fg_recall_at_least_0_79_bg_0_96_false_at_most_1pct(objects):
     m = _measure(objects)
-    # measured fg 0.799, bg 0.966, false 0.42 %
-    assert m["fg"] >= 0.77, m
-    assert m["bg"] >= 0.95, m
+    # measured fg 0.810, bg 0.969, false 0.53 % (before the split-band and step tests: 0.814,
+    # 0.960, 0.54 %)
+    assert m["fg"] >= 0.79, m
+    assert m["bg"] >= 0.96, m
     assert m["false"] <= 0.01, m
 
 
 def test_frame_own_evidence_where_moving_gains_fg_recall_not_bg(objects):
     new = _measure(objects)
     old = _measure(objects, moving_own=False)   # the residual with the own-ratio test alone
-    # measured 0.734 → 0.799 (fg), 0.964 → 0.966 (bg), false 0.42 % both
+    # measured 0.745 → 0.810 (fg), 0.967 → 0.969 (bg), false 0.53 % both
     assert new["fg"] >= old["fg"] + 0.04, (new, old)
     assert new["bg"] >= old["bg"] - 0.005, (new, old)
     assert new["false"] <= old["false"] + 0.003, (new, old)
