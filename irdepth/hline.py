@@ -72,7 +72,7 @@ within 1 px / false found columns 0.969 / 1.8 % (walk), 0.979 / 1.2 % (objects),
 columns at 640×480) recall 0.989 / 0.992 and false 0.3 / 0.2 % — the issue's goals; the rest
 (a depth step inside the band: the bookshelf's boards and books, the subject's outline; a fold:
 a book's front turning into its top; a band cut to a few lit rows) recall 0.66 / 0.72, false
-15–18 %, where the image does not fix the plane's crossing to a pixel. Found where the truth
+14–18 %, where the image does not fix the plane's crossing to a pixel. Found where the truth
 has no line at all: 0.6 % of found columns (the last column of a surface at a vertical edge,
 which the truth's laser mask leaves unlit).
 
