@@ -41,7 +41,13 @@ filters with the same compiled kernels — the two paths give the same segments)
    identification downstream makes more gross errors with it (objects 0.36 % → 0.47 % of
    the identified line pixels, walk 2.70 % → 2.78 %), so it is not the default. With the true envelopes (rendered without the
    stripes) the recall of the edge pixels on ``walk`` would be 0.957 instead of 0.921; the
-   estimated ones give 0.930.
+   estimated ones give 0.930. Where the guard holds at one column and fails at the next, an
+   edge can lose both its peaks (the frame's own, where only the normalised peak counts, and
+   the normalised one next to it, where the envelopes fail). Keeping the frame's peak then was
+   tried (session 6): it finds more edge pixels (walk, 2 s at 640×480: recall 0.9222 → 0.9237;
+   objects 0.9459 → 0.9467), but most of those lie 0.5–1.5 px off, at the end of the pattern,
+   and the identification makes more gross errors with them (objects 687 → 830 gross line
+   pixels; the walk with Sx < 0 flips, dense p90 32 → 63 mm), so it was not kept.
 4. **Polarity**: the sign of the gradient (+1 dark→bright read left to right).
 5. **Clipping to the silhouette**: edge pixels outside it are dropped.
 6. **Linking** row to row into segments of one polarity (numba, :func:`_link_kernel`): a pixel
@@ -102,6 +108,29 @@ the limb, the edge's dark side can lie beyond the outline, and a stripe edge wit
 an occluding contour mixes with it; on the objects, weak, stretched edges on the box's faces
 lit at a grazing angle. (The simulator samples each pixel at its centre: where a limb
 compresses the penumbra below a pixel, the image holds no sub-pixel position at all.)
+
+Where the misses are (2 s, 640×480, all 60 frames, before the crowded-segment filter; walk /
+objects): 11 046 / 7 453 true
+foreground edge pixels missed; 8 387 / 2 924 of them within 3 px of the true outline, where the
+recall is 0.685 / 0.724 (0.977 / 0.964 further in). Of the misses, 7 711 / 4 113 are found but
+0.5–3 px off (4 204 / 2 074 by 0.5–0.75 px), 1 764 / 1 479 have no edge pixel of their polarity
+within 3 px, and 1 571 / 1 861 are found in place and dropped later: by the silhouette 275 /
+148, the length limit 639 / 1 109, the strength filter 457 / 414, the pattern filter 200 / 190.
+Near the outline the found-but-off pixels (0.5–1.5 px) lie inside the subject: 4 873 of 5 599 on
+``walk`` (1 222 of 1 536 on the objects), whatever the polarity: the stripe light's
+foreshortening falls steeply over the last pixels before a limb, which the envelopes, one period
+wide, cannot follow (their closing radius 6–9 px or an averaging over 0.5–2 periods change the
+recall by less than 0.001). Putting the found pixels that lie within 1.5 px of a true edge of
+their polarity onto it (an oracle; reconstruct + ``evaluate_sequence``) moves the dense p90 from
+20.9 to 18.1 mm on ``walk`` when done within 3 px of the outline, to 16.9 mm everywhere (objects
+14.1 → 13.0 / 10.1 mm): their accuracy, not more pixels, is what the identification gains from.
+Inside, on ``walk`` the misses are at depth steps (1 512 of 2 659); on the objects, weak edges
+(frame gradient below 12 DN/px: recall 0.58 at 8–12, 0.29 at 6–8) on faces lit at a grazing
+angle, where the pattern stretches (local period 20–40 px: recall 0.81). The truth is fair: no
+true edge has both neighbours closer than 2 px; an ideal image — the screen's transmission at
+the pixel centres, blurred as the sensor does, without shading or noise — gives a recall of
+0.974 (0.890 within 3 px of the outline); without the noise and quantisation the frames give
+0.929 instead of 0.922.
 
 Not every vertical edge is a stripe edge: the subject's outline and the border of its cast
 shadow give segments too (METHOD.md, pitfalls); the identification stage must refuse them.
