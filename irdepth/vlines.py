@@ -110,27 +110,26 @@ lit at a grazing angle. (The simulator samples each pixel at its centre: where a
 compresses the penumbra below a pixel, the image holds no sub-pixel position at all.)
 
 Where the misses are (2 s, 640×480, all 60 frames, before the crowded-segment filter; walk /
-objects): 11 046 / 7 453 true
-foreground edge pixels missed; 8 387 / 2 924 of them within 3 px of the true outline, where the
-recall is 0.685 / 0.724 (0.977 / 0.964 further in). Of the misses, 7 711 / 4 113 are found but
-0.5–3 px off (4 204 / 2 074 by 0.5–0.75 px), 1 764 / 1 479 have no edge pixel of their polarity
-within 3 px, and 1 571 / 1 861 are found in place and dropped later: by the silhouette 275 /
-148, the length limit 639 / 1 109, the strength filter 457 / 414, the pattern filter 200 / 190.
-Near the outline the found-but-off pixels (0.5–1.5 px) lie inside the subject: 4 873 of 5 599 on
-``walk`` (1 222 of 1 536 on the objects), whatever the polarity: the stripe light's
-foreshortening falls steeply over the last pixels before a limb, which the envelopes, one period
-wide, cannot follow (their closing radius 6–9 px or an averaging over 0.5–2 periods change the
-recall by less than 0.001). Putting the found pixels that lie within 1.5 px of a true edge of
-their polarity onto it (an oracle; reconstruct + ``evaluate_sequence``) moves the dense p90 from
-20.9 to 18.1 mm on ``walk`` when done within 3 px of the outline, to 16.9 mm everywhere (objects
-14.1 → 13.0 / 10.1 mm): their accuracy, not more pixels, is what the identification gains from.
-Inside, on ``walk`` the misses are at depth steps (1 512 of 2 659); on the objects, weak edges
-(frame gradient below 12 DN/px: recall 0.58 at 8–12, 0.29 at 6–8) on faces lit at a grazing
-angle, where the pattern stretches (local period 20–40 px: recall 0.81). The truth is fair: no
-true edge has both neighbours closer than 2 px; an ideal image — the screen's transmission at
-the pixel centres, blurred as the sensor does, without shading or noise — gives a recall of
-0.974 (0.890 within 3 px of the outline); without the noise and quantisation the frames give
-0.929 instead of 0.922.
+objects): 11 046 / 7 453 true foreground edge pixels missed; 8 387 / 2 924 of them within 3 px
+of the true outline, where the recall is 0.685 / 0.724 (0.977 / 0.964 further in). Of the
+misses, 7 711 / 4 113 are found but 0.5–3 px off (4 204 / 2 074 by 0.5–0.75 px), 1 764 / 1 479
+have no edge pixel of their polarity within 3 px, and 1 571 / 1 861 are found in place and
+dropped later: by the silhouette 275 / 148, the length limit 639 / 1 109, the strength filter
+457 / 414, the pattern filter 200 / 190. Near the outline the found-but-off pixels (0.5–1.5 px)
+lie inside the subject: 4 873 of 5 599 on ``walk`` (1 222 of 1 536 on the objects), whatever the
+polarity: the stripe light's foreshortening falls steeply over the last pixels before a limb,
+which the envelopes, one period wide, cannot follow (their closing radius 6–9 px or an averaging
+over 0.5–2 periods change the recall by less than 0.001). Putting the found pixels that lie
+within 1.5 px of a true edge of their polarity onto it (an oracle; reconstruct +
+``evaluate_sequence``) moves the dense p90 from 20.9 to 18.1 mm on ``walk`` when done within 3
+px of the outline, to 16.9 mm everywhere (objects 14.1 → 13.0 / 10.1 mm): their accuracy, not
+more pixels, is what the identification gains from. Inside, on ``walk`` the misses are at depth
+steps (1 512 of 2 659); on the objects, weak edges (frame gradient below 12 DN/px: recall 0.58
+at 8–12, 0.29 at 6–8) on faces lit at a grazing angle, where the pattern stretches (local period
+20–40 px: recall 0.81). The truth is fair: no true edge has both neighbours closer than 2 px; an
+ideal image — the screen's transmission at the pixel centres, blurred as the sensor does,
+without shading or noise — gives a recall of 0.974 (0.890 within 3 px of the outline); without
+the noise and quantisation the frames give 0.929 instead of 0.922.
 
 Not every vertical edge is a stripe edge: the subject's outline and the border of its cast
 shadow give segments too (METHOD.md, pitfalls); the identification stage must refuse them.
