@@ -43,9 +43,8 @@ The ways this goes wrong were found on the simulator's ground truth, and each ha
 * *lines that grow or shrink between frames* — a fragment cut by the band, a stripe edge running
   farther along a turning limb: a link whose shorter line lies along the longer one scores the
   shorter one's coverage (``link_cover``), so that the chain back to a crossing holds;
-* *drifting onto contours* — optionally (off by default), a line with weak support (no row
-  neighbour, or a small share of its parent) inherits α only if it lines up closely with the
-  parent: a stripe edge moves between frames only as its surface moves in depth, an occluding
+* *drifting onto contours* — a line with weak support (no row neighbour, or a small share of
+  its parent) inherits α only if it lines up closely with the parent: a stripe edge moves between frames only as its surface moves in depth, an occluding
   contour moves sideways with the subject (``link_weak_shift``).
 
 Beyond the paper, each switchable (:class:`IdentifyConfig`):
@@ -213,11 +212,11 @@ class IdentifyConfig:
     rows, times 1 − (mean shift / largest shift)², 0..1."""
     link_ambiguity: float = 0.8
     """A parent is refused if a candidate with another α scores at least this fraction of it."""
-    link_weak_shift: float | None = None
+    link_weak_shift: float | None = 0.08
     """A link with weak support — the child has no row neighbour on either side, or the rows it
     shares cover less than ``link_weak_reverse`` of the parent (score in the other direction) —
     must line up closely: mean column shift at most this fraction of the spacing (0.08 is
-    1.3 px at the default 16 px period); None (the default): off. A stripe edge moves between
+    1.3 px at the default 16 px period, the default); None: off. A stripe edge moves between
     frames only as its surface moves in depth, an occluding contour or a stripe cut by the
     subject's outline moves with the subject sideways; the isolated fragments and pieces of
     outline that took a true line's α this way were many of the gross errors on the simulated
@@ -227,7 +226,15 @@ class IdentifyConfig:
     objects 0.924 / 0.61 %, occlude 0.799 / 1.68 %; 0.1 (with ``link_weak_reverse`` 0.6):
     walk 0.650 / 3.58 %. With ``cut_off_plane`` (the default) 0.08 takes walk 0.645 / 2.24 % →
     0.629 / 1.60 %, objects 0.930 / 0.51 % → 0.922 / 0.37 %, occlude 0.811 / 1.29 % → 0.790 /
-    1.02 %: it costs 0.7–1.9 points of correct pixels, hence off by default."""
+    1.02 %: it cost 0.7–1.9 points of correct pixels, and was off. Since the V-lines drop the
+    short segments crowded against a neighbour (``vlines.link_edges(crowded_gap=…)``), it is
+    on: end to end (``irdepth reconstruct`` + ``evaluate_sequence``, 640×480; dense p90 /
+    identified / gross line pixels, off → 0.08) walk 2 s 19.1 → 19.0 mm / 0.928 → 0.920 /
+    2.23 → 2.07 %, walk with the light on the left 31.0 → 29.9 mm / 0.883 → 0.877 / 2.21 →
+    2.04 %, walk 4 s 24.9 → 24.1 mm / 0.920 → 0.913 / 2.40 → 2.20 %, the 3 s demo walk 22.1
+    → 21.9 mm, occlude 4 s 16.9 → 17.1 mm / 0.944 → 0.936 / 2.25 → 2.16 %, objects 4 s 12.1
+    mm / 0.977 → 0.974 / 0.54 → 0.48 % (2 s 0.46 → 0.42 %, the 3 s demo 0.51 → 0.45 %); the
+    run clip, whose stripe edges move fast sideways, loses: p90 143 → 195 mm."""
     link_weak_reverse: float = 0.4
     """See ``link_weak_shift`` (0: only isolated children count as weak; walk with 0.08, without
     the cut: 0.649 / 3.59 %)."""
