@@ -1008,6 +1008,20 @@ def _run_end(res, r, c, sign, half):
 
 
 @numba.njit(cache=True, nogil=True)
+def _half_max_rows(res, pk, c, peak):
+    """First and last row, in column ``c``, of the run about row ``pk`` where the residual stays
+    at or above half of ``peak``."""
+    H = res.shape[0]
+    a = pk
+    while a > 0 and res[a - 1, c] >= 0.5 * peak:
+        a -= 1
+    b = pk
+    while b < H - 1 and res[b + 1, c] >= 0.5 * peak:
+        b += 1
+    return a, b
+
+
+@numba.njit(cache=True, nogil=True)
 def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px, min_part):
     """The centre of a band that an occluding edge splits into two parts, one on each surface.
 
@@ -1039,12 +1053,7 @@ def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px, min_
         if p1 <= 0:
             continue
         # The first part's ends at half maximum (integer rows where it stays above).
-        a1 = pk
-        while a1 > 0 and res[a1 - 1, c] >= 0.5 * p1:
-            a1 -= 1
-        b1 = pk
-        while b1 < H - 1 and res[b1 + 1, c] >= 0.5 * p1:
-            b1 += 1
+        a1, b1 = _half_max_rows(res, pk, c, p1)
         best = -1
         bside = 0
         bval = 0.0
@@ -1067,12 +1076,7 @@ def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px, min_
             dip = min(dip, res[t, c])
         if g1 < g0 or dip >= 0.5 * min(p1, p2):
             continue
-        a2 = best
-        while a2 > 0 and res[a2 - 1, c] >= 0.5 * p2:
-            a2 -= 1
-        b2 = best
-        while b2 < H - 1 and res[b2 + 1, c] >= 0.5 * p2:
-            b2 += 1
+        a2, b2 = _half_max_rows(res, best, c, p2)
         if (bside == 0 and b2 >= a1) or (bside == 1 and a2 <= b1):
             continue
         # Sub-pixel ends: linear interpolation to half the part's own peak.

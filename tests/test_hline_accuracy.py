@@ -212,17 +212,24 @@ def test_a_band_split_by_an_edge_is_centred_from_its_larger_part():
     assert not np.isfinite(_locate3(_split_frames(amp_lower=30.0))).any()
 
 
+def _step_frames(middle_row=None, n_rows=200, n_cols=64, h=7.5):
+    """Three frames (band high, the band stepping at column 32 from row 100 to row 104, band
+    low); ``middle_row``: column 32 holds a band of its own there, straddling the step."""
+    scene = np.full((n_rows, n_cols), 60.0)
+    cur = scene.copy()
+    right = 32 if middle_row is None else 33
+    cur[:, :32] += _band_rows(n_rows, 100 - h / 2, 100 + h / 2, 50.0)
+    cur[:, right:] += _band_rows(n_rows, 104 - h / 2, 104 + h / 2, 50.0)
+    if middle_row is not None:
+        cur[:, 32:33] += _band_rows(n_rows, middle_row - h / 2, middle_row + h / 2, 50.0)
+    return [f.astype(np.float32) for f in (scene + _band_rows(n_rows, 26, 34, 50.0), cur,
+                                           scene + _band_rows(n_rows, 166, 174, 50.0))]
+
+
 def test_the_column_between_two_levels_of_a_step_is_dropped():
     # a vertical occluding edge: the line steps from row 100 to 104; the column on the edge
     # straddles both surfaces, its band half-way (row 102), true to neither
-    n_rows, n_cols, h = 200, 64, 7.5
-    scene = np.full((n_rows, n_cols), 60.0)
-    cur = scene.copy()
-    cur[:, :32] += _band_rows(n_rows, 100 - h / 2, 100 + h / 2, 50.0)
-    cur[:, 33:] += _band_rows(n_rows, 104 - h / 2, 104 + h / 2, 50.0)
-    cur[:, 32:33] += _band_rows(n_rows, 102 - h / 2, 102 + h / 2, 50.0)
-    frames = [f.astype(np.float32) for f in (scene + _band_rows(n_rows, 26, 34, 50.0), cur,
-                                               scene + _band_rows(n_rows, 166, 174, 50.0))]
+    frames = _step_frames(middle_row=102.0)
     found = _locate3(frames)
     assert np.isnan(found[32])
     assert np.isfinite(np.delete(found, 32)).all()
@@ -260,13 +267,7 @@ def test_a_band_going_on_dimmer_past_its_end_is_not_taken_for_a_cut_one():
 
 
 def test_a_step_between_surfaces_does_not_pull_the_centres_beside_it():
-    n_rows, n_cols, h = 200, 64, 7.5
-    scene = np.full((n_rows, n_cols), 60.0)
-    cur = scene.copy()
-    cur[:, :32] += _band_rows(n_rows, 100 - h / 2, 100 + h / 2, 50.0)
-    cur[:, 32:] += _band_rows(n_rows, 104 - h / 2, 104 + h / 2, 50.0)
-    frames = [f.astype(np.float32) for f in (scene + _band_rows(n_rows, 26, 34, 50.0), cur,
-                                               scene + _band_rows(n_rows, 166, 174, 50.0))]
+    frames = _step_frames()
     truth = np.r_[np.full(32, 100.0), np.full(32, 104.0)]
     found = _locate3(frames)
     assert np.isfinite(found).all()
