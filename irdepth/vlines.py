@@ -87,6 +87,11 @@ filters with the same compiled kernels — the two paths give the same segments)
    stripe edge is about as strong as its neighbours on the same surface; a shadow border,
    texture or a piece of the outline is much weaker. The test is relative, so that the stripe
    edges on dark clothing stay.
+10. **Crowded short segments** (:func:`drop_crowded`): a short segment whose nearest edge in the
+    row lies, over most of its rows, much closer than the pattern's spacing is dropped — the
+    occluding contour and the stripe ends it cuts, where the pattern's phase jumps
+    (``crowded_gap``, ``crowded_max_px`` of :func:`link_edges`). The pattern-support filter
+    (``min_pattern_support``) runs between steps 9 and 10.
 
 Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480; as linked → after
 steps 7–9): the pixels that segments following a true edge for most of their length get wrong
