@@ -351,7 +351,9 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
     -------
     dict
         ``lines`` (pooled over IR frames: identified fraction of foreground line pixels, gross
-        fraction, median relative error, by method), ``hline`` (recall, false fraction, row and
+        fraction, median relative error, by method; ``edge_share`` of the identified pixels
+        within 2 px of a true depth step (:func:`depth_edge_mask`, a jump above ``gross_m``) and
+        the gross fraction at and away from the steps), ``hline`` (recall, false fraction, row and
         depth error, β error), ``dense`` (pooled over VIS frames: coverage, spill, median and p90
         |z − z_true|), ``vis_mask`` (mean IoU, shadow left), and ``per_ir`` / ``per_vis`` lists.
     """
@@ -382,6 +384,7 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
     line_rel = _PooledError(max_m=1.0, step_m=1e-5)
     h_err = _PooledError()
     n_fg = n_id = n_gross = 0
+    n_id_edge = n_gross_edge = 0     # identified / gross line pixels near a true depth step
     by_method: dict = {}
     h_true = h_hit = h_found = h_false = 0
     beta_err = []
@@ -406,6 +409,9 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
         n_fg += int(fg.sum())
         n_id += int((fg & ident).sum())
         n_gross += int((e > gross_m).sum())
+        near = _sample(depth_edge_mask(zt_img, jump_m=gross_m), rows, cols)[fg & ident]
+        n_id_edge += int(near.sum())
+        n_gross_edge += int((near & (e > gross_m)).sum())
         for code in np.unique(meth[fg & ident]) if len(meth) else []:
             nm = METHOD_NAMES.get(int(code), str(code))
             by_method[nm] = by_method.get(nm, 0) + int(((meth == code) & fg & ident).sum())
@@ -472,6 +478,10 @@ def evaluate_sequence(recon, rec, *, gross_m: float = 0.05, on_frame=None) -> di
                    gross_fraction=n_gross / n_id if n_id else nanf,
                    median_rel_error=line_rel.percentile(50), median_abs_error_m=line_err.percentile(50),
                    p90_abs_error_m=line_err.percentile(90), n_foreground_line_px=n_fg, n_identified_px=n_id,
+                   edge_share=n_id_edge / n_id if n_id else nanf,
+                   gross_at_edge_fraction=n_gross_edge / n_id_edge if n_id_edge else nanf,
+                   gross_off_edge_fraction=((n_gross - n_gross_edge) / (n_id - n_id_edge)
+                                            if n_id > n_id_edge else nanf),
                    identified_by_method={k: v / n_fg for k, v in sorted(by_method.items())} if n_fg else {}),
         hline=dict(recall=h_hit / h_true if h_true else nanf, false_fraction=h_false / h_found if h_found else nanf,
                    depth_median_abs_error_m=h_err.percentile(50),
@@ -506,6 +516,11 @@ def headline(metrics: dict) -> list[str]:
         unit = " m" if key.endswith("_m") else ""
         lines.append(f"{sec}.{key:<22} {v:10.4f}{unit}   goal {'≥' if kind == 'min' else '≤'} {goal:g}{unit}   "
                      f"{'ok' if ok else 'MISSED'}")
+        if (sec, key) == ("lines", "gross_fraction") and "gross_off_edge_fraction" in metrics[sec]:
+            ln = metrics[sec]
+            lines.append(f"  … {ln['gross_off_edge_fraction']:.4f} away from true depth steps, "
+                         f"{ln['gross_at_edge_fraction']:.4f} on the {ln['edge_share']:.1%} of "
+                         f"identified pixels within 2 px of one")
     return lines
 
 

@@ -145,6 +145,12 @@ def test_metrics_are_the_evaluators(offline, rec_path):
     fg = mt & (zt > 0)
     cov = ((d > 0) & fg).sum() / fg.sum()
     assert m["per_vis"][k]["coverage"] == pytest.approx(cov, abs=1e-12)
+    # The gross fraction is the one at the depth steps and the one away from them, weighted.
+    ln = m["lines"]
+    s = ln["edge_share"]
+    assert 0.0 < s < 1.0
+    assert ln["gross_fraction"] == pytest.approx(
+        s * ln["gross_at_edge_fraction"] + (1 - s) * ln["gross_off_edge_fraction"], abs=1e-12)
 
 
 def test_band_height_is_measured_and_used(tmp_path):
