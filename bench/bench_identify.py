@@ -108,9 +108,7 @@ def evaluate(results, truth: Truth, rig) -> dict:
         z_all.append(z[fg])
         zt_all.append(zt)
         id_all.append(np.isfinite(z[fg]))
-        e_all.append(truth.edge[fl.index][np.clip(vl.row.astype(np.int64), 0, H - 1),
-                                          np.clip(np.round(vl.col_px).astype(np.int64), 0,
-                                                  d.shape[1] - 1)][fg])
+        e_all.append(line_pixel_truth(vl.row, vl.col_px, truth.edge[fl.index], m)[1])
         seg = vl.segment_of_pixel
         for k, name in METHOD_NAMES.items():
             by[name] += int(((fl.method[seg] == k) & fg).sum())

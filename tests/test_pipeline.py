@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from irdepth.cli import main as cli_main
-from irdepth.evaluate import evaluate_sequence
+from irdepth.evaluate import depth_edge_mask, evaluate_sequence, line_depth_split, line_pixel_truth
 from irdepth.output import OutputWriter, ReconstructionReader, read_ply
 from irdepth.pipeline import ReconstructConfig, reconstruct
 from irdepth.recording import Recording
@@ -145,12 +145,25 @@ def test_metrics_are_the_evaluators(offline, rec_path):
     fg = mt & (zt > 0)
     cov = ((d > 0) & fg).sum() / fg.sum()
     assert m["per_vis"][k]["coverage"] == pytest.approx(cov, abs=1e-12)
-    # The gross fraction is the one at the depth steps and the one away from them, weighted.
+    # The split of the gross line pixels at and away from the true depth steps, recomputed from
+    # the files with evaluate.line_depth_split.
+    z, zt, near = [], [], []
+    recon = ReconstructionReader(out)
+    for i in recon.ir_frames:
+        L = recon.lines(i)
+        d = rec.gt_ir_depth_m(i)
+        on, t = line_pixel_truth(L["row"], L["col_px"], d, rec.gt_ir_mask(i))
+        keep = t > 0
+        z.append(L["depth_m"].astype(np.float64)[on][keep])
+        zt.append(t[keep])
+        near.append(line_pixel_truth(L["row"], L["col_px"], depth_edge_mask(d),
+                                     rec.gt_ir_mask(i))[1][keep])
+    sp = line_depth_split(np.concatenate(z), np.concatenate(zt), np.concatenate(near))
     ln = m["lines"]
-    s = ln["edge_share"]
-    assert 0.0 < s < 1.0
-    assert ln["gross_fraction"] == pytest.approx(
-        s * ln["gross_at_edge_fraction"] + (1 - s) * ln["gross_off_edge_fraction"], abs=1e-12)
+    assert 0.0 < ln["edge_share"] < 1.0
+    assert ln["edge_share"] == pytest.approx(sp["edge_share"], abs=1e-12)
+    assert ln["gross_at_edge_fraction"] == pytest.approx(sp["gross_edge"], abs=1e-12)
+    assert ln["gross_off_edge_fraction"] == pytest.approx(sp["gross_off_edge"], abs=1e-12)
 
 
 def test_band_height_is_measured_and_used(tmp_path):
