@@ -353,12 +353,20 @@ class IdentifyConfig:
     every solve of the window, compiled (``_shift_kernel``, ``_motion_vote_kernel``): about 6 ms
     of CPU per IR frame offline on a 300-frame walk with ``motion_search_px`` (identification
     12.6 ms, 7 ms without the step)."""
-    motion_causal: bool = False
-    """The motion step in causal mode too. Off by default: with only the past to check it, a
-    wrong plane it picks is tracked on and never corrected. Measured (causal, detected
-    features, 4 s captures; identified / gross / identified and not gross): occlude 0.771 /
-    2.65 % / 0.750 without, 0.780 / 4.65 % / 0.743 with; walk 0.670 / 2.48 % / 0.653 without,
-    0.701 / 2.89 % / 0.681 with."""
+    motion_causal: bool = True
+    """The motion step in causal mode too (on the previous frame only), once the identifier has
+    seen ``motion_causal_warmup`` frames. With only the past to check it, a wrong plane it picks
+    is tracked on and never corrected; in the first sweep period the catalogue has not yet seen
+    every stripe edge the subject shows, and the step then picks wrong planes. Measured (causal,
+    detected features, 4 s captures, identified / gross; off → from the first frame → after one
+    sweep period): walk 0.667 / 1.52 % → 0.754 / 1.90 % → 0.751 / 1.86 %, occlude 0.774 / 2.28 %
+    → 0.822 / 4.22 % → 0.811 / 2.43 %, objects 0.943 / 0.33 % → 0.949 / 0.41 % → 0.949 /
+    0.40 %."""
+    motion_causal_warmup: int | None = None
+    """Frames pushed (the current one included) before the causal motion step runs; None: one sweep
+    period, ceil(ir_fps / sweep_hz) (15 if the rig gives no sweep rate), the time the H-line
+    takes to cross every row once. Measured as for ``motion_causal``: 8 frames gives occlude
+    0.823 / 3.73 %, 30 frames 0.792 / 2.31 % (walk 0.738 / 1.82 %)."""
     motion_max_shift_px: int = 40
     """Largest sideways shift of the subject between frames searched, pixels."""
     motion_margin_px: int = 24
@@ -455,6 +463,9 @@ class IdentifyConfig:
                     fail(f.name, "must be a finite non-negative number")
         if self.lag_frames is not None and (isinstance(self.lag_frames, bool) or not isinstance(self.lag_frames, int)):
             fail("lag_frames", "expected an integer or None")
+        w = self.motion_causal_warmup
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 0):
+            fail("motion_causal_warmup", "expected a whole number of frames or None")
         for name in ("link_min_score", "link_ambiguity", "count_min_shared", "outline_min_confidence",
                      "link_cover"):
             if getattr(self, name) is not None and getattr(self, name) > 1:
@@ -1286,14 +1297,17 @@ class Identifier:
         if config.bridge_gap_px is None:
             config = dataclasses.replace(config, bridge_gap_px=band_gap_px())
         self.rig, self.cfg = rig, config
+        sweep_frames = (int(math.ceil(rig.timing.ir_fps_hz / rig.laser.sweep_hz))
+                        if rig.laser.sweep_hz else 15)   # one sweep period
         if config.causal:
             self.lag = 0
         elif config.lag_frames is not None:
             self.lag = int(config.lag_frames)
-        elif rig.laser.sweep_hz:
-            self.lag = int(math.ceil(rig.timing.ir_fps_hz / rig.laser.sweep_hz))
         else:
-            self.lag = 15
+            self.lag = sweep_frames
+        self.motion_warmup = (sweep_frames if config.motion_causal_warmup is None
+                              else int(config.motion_causal_warmup))
+        self._n_pushed = 0
         self.window: deque[_Frame] = deque()
         self._last: _Frame | None = None
         self._anchor_alpha: np.ndarray | None = None   # final α of the last emitted frame
@@ -1412,6 +1426,7 @@ class Identifier:
         """
         cfg = self.cfg
         sil = self._check(index, hline, vlines, silhouette)
+        self._n_pushed += 1
         f = _Frame(int(index), hline, vlines, sil, self.rig, cfg)
         self._spacings.append(f.spacing_px)
         self._spacings_vx.append(f.spacing_vx)
@@ -1522,7 +1537,8 @@ class Identifier:
             self._forward(W, METHOD_INTER_AGAIN)
             if not cfg.causal:
                 self._backward(W, METHOD_INTER_AGAIN)
-        if cfg.motion and self.catalogue is not None and (cfg.motion_causal or not cfg.causal):
+        motion_now = not cfg.causal or (cfg.motion_causal and self._n_pushed >= self.motion_warmup)
+        if cfg.motion and self.catalogue is not None and motion_now:
             self._motion_pass(W)
         if cfg.spike_check:
             for f in W:

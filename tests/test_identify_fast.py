@@ -222,9 +222,9 @@ def test_propagate_fast_equals_reference(monkeypatch):
 def test_motion_fast_equals_reference(causal, running, monkeypatch):
     """The motion step compiled (_shift_kernel, _depth_rows_kernel, _motion_vote_kernel) on a
     running subject: the window's state after every push and every output identical; the step
-    identified lines (offline and in causal mode with ``motion_causal``)."""
+    identified lines (offline, and in causal mode from the first frame on)."""
     features, rig = running
-    cfg = IdentifyConfig(causal=causal, motion_causal=causal)
+    cfg = IdentifyConfig(causal=causal, motion_causal_warmup=0)
     fast, ref = _lockstep(features, rig, cfg, monkeypatch)
     _assert_identical(fast, ref)
     n_motion = sum(int(np.diff(fl.vlines.start)[fl.method == METHOD_MOTION].sum()) for fl in ref)

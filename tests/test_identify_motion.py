@@ -14,7 +14,7 @@ import pytest
 
 from irdepth.errors import InputError
 from irdepth.evaluate import pooled_line_depth_metrics
-from irdepth.identify import Identifier, IdentifyConfig, identify_sequence, line_depth_m
+from irdepth.identify import METHOD_MOTION, Identifier, IdentifyConfig, identify_sequence, line_depth_m
 from irdepth.pipeline import recording_features
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
@@ -62,19 +62,36 @@ def test_motion_step_gains_correct_pixels_on_a_run(run):
 
 
 def test_motion_step_causal_uses_only_past_frames(run):
-    """Live mode with ``motion_causal`` (off by default): the step still gains (from the
-    previous frame alone), and a frame's result does not depend on the frames after it;
-    by default the causal result is the one without the step."""
+    """Live mode: the step still gains (from the previous frame alone), and a frame's result does
+    not depend on the frames after it."""
     rec, feats = run
     c0, _, _ = _figures(rec, identify_sequence(rec.rig, feats, IdentifyConfig(motion=False, causal=True)))
-    full = identify_sequence(rec.rig, feats, IdentifyConfig(causal=True, motion_causal=True))
+    cfg = IdentifyConfig(causal=True, motion_causal_warmup=0)
+    full = identify_sequence(rec.rig, feats, cfg)
     c1, _, _ = _figures(rec, full)
     assert c1 > c0, (c0, c1)
-    part = identify_sequence(rec.rig, feats[:10], IdentifyConfig(causal=True, motion_causal=True))
+    part = identify_sequence(rec.rig, feats[:10], cfg)
     for a, b in zip(part, full[:10]):
         np.testing.assert_array_equal(a.alpha, b.alpha)
+
+
+def test_causal_motion_step_waits_one_sweep_period(run):
+    """By default the causal step runs from the frame that completes one sweep period
+    (ceil(30 fps / 2 Hz) = 15 pushed frames): the frames before it are exactly the ones without
+    the step, and with the warm-up set to 0 the step identifies lines in them."""
+    rec, feats = run
+    wait = int(np.ceil(rec.rig.timing.ir_fps_hz / rec.rig.laser.sweep_hz))
+    assert wait == 15 and len(feats) > wait
+    off = identify_sequence(rec.rig, feats, IdentifyConfig(causal=True, motion_causal=False))
     default = identify_sequence(rec.rig, feats, IdentifyConfig(causal=True))
-    assert _figures(rec, default)[0] == c0
+    early = identify_sequence(rec.rig, feats, IdentifyConfig(causal=True, motion_causal_warmup=0))
+    for a, b in zip(off[:wait - 1], default[:wait - 1]):
+        np.testing.assert_array_equal(a.alpha, b.alpha)
+    n_motion = [int((fl.method == METHOD_MOTION).sum()) for fl in default]
+    assert sum(n_motion[:wait - 1]) == 0 and sum(n_motion[wait - 1:]) > 0, n_motion
+    assert sum(int((fl.method == METHOD_MOTION).sum()) for fl in early[:wait - 1]) > 0
+    with pytest.raises(InputError, match="motion_causal_warmup"):
+        IdentifyConfig(motion_causal_warmup=2.5)
 
 
 def test_silhouette_shift_is_the_subject_moving_sideways():
