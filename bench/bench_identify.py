@@ -3,7 +3,8 @@
 Simulates (or reuses) the scenes, extracts features once per scene — oracle features from the
 ground truth (irdepth.sim.oracle) and the real detectors' (hline, silhouette, vlines) — and runs
 the identification in every variant: the paper's methods added in order, each switched off in
-turn, with the plane catalogue, with sweep prediction, both, and causal. Prints one table per
+turn, with the plane catalogue, with sweep prediction, both (with and without learning the
+catalogue from the background frames first), causal and with a short lag. Prints one table per
 feature source and, last, one JSON line with every figure.
 
 Figures (irdepth.evaluate.line_depth_metrics on the foreground line pixels, foreground =
@@ -39,13 +40,13 @@ import numpy as np
 from irdepth.evaluate import depth_edge_mask, line_depth_metrics, line_depth_split, line_pixel_truth
 from irdepth.hplane import hline_depth_m
 from irdepth.identify import IdentifyConfig, frame_counts, identify_sequence, line_depth_m
-from irdepth.pipeline import recording_features
+from irdepth.pipeline import recording_background_lines, recording_features
 from irdepth.recording import Recording
 from irdepth.rig import default_rig
 from irdepth.sim.oracle import OracleNoise, oracle_frame
 from irdepth.types import METHOD_NAMES
 
-PLAIN = dict(catalogue=False, sweep_prediction=False)
+PLAIN = dict(catalogue=False, sweep_prediction=False, learn_background=False)
 VARIANTS = [
     ("intra", dict(PLAIN, inter=False, counting=False, inter_again=False)),
     ("+inter", dict(PLAIN, counting=False, inter_again=False)),
@@ -59,7 +60,9 @@ VARIANTS = [
     ("paper + catalogue, no lattice", dict(PLAIN, catalogue=True, cat_lattice=False)),
     ("paper + sweep prediction", dict(PLAIN, sweep_prediction=True)),
     ("full (catalogue + sweep)", dict()),
+    ("full, no background", dict(learn_background=False)),
     ("full causal", dict(causal=True)),
+    ("full causal, no background", dict(causal=True, learn_background=False)),
     # Live with a short delay: the frame is final `lag_frames` frames later (the offline
     # features need one frame more, for the H-line's XOR with the next frame).
     ("full lag 1", dict(lag_frames=1)),
@@ -139,10 +142,10 @@ def evaluate(results, truth: Truth, rig) -> dict:
         frames_beta=n_beta, frames_beta_predicted=n_pred, pixels_by_method=by)
 
 
-def run(features, rig, truth, kw) -> dict:
+def run(features, rig, truth, kw, background=()) -> dict:
     cfg = IdentifyConfig(**kw)
     t0 = time.perf_counter()
-    res = identify_sequence(rig, features, cfg)
+    res = identify_sequence(rig, features, cfg, background=background)
     dt = time.perf_counter() - t0
     out = evaluate(res, truth, rig)
     out["ms"] = 1000.0 * dt / max(len(res), 1)
@@ -198,13 +201,16 @@ def main(argv=None) -> int:
                 feats = recording_features(rec)
             else:
                 raise SystemExit(f"--features: unknown source {source!r}")
+            # The background frames' lines (for learn_background) come from the real detectors:
+            # the oracle has no background features, so its variants learn from none.
+            bg = recording_background_lines(rec) if source == "real" else ()
             rows = []
             for name, kw in variants:
                 if source == "real" and kw.get("causal"):
                     f_use = recording_features(rec, live=True)
                 else:
                     f_use = feats
-                rows.append((name, run(f_use, rec.rig, truth, kw)))
+                rows.append((name, run(f_use, rec.rig, truth, kw, bg)))
             title = f"\n{scene} {args.width}x{args.height}, {rec.n_ir} frames, {source} features"
             if source == "oracle" and args.noise > 0:
                 title += f" (noise {args.noise} px, 5% drop-outs)"

@@ -118,6 +118,17 @@ class IdentifyConfig:
     """Learn the catalogue of V-planes; snap, refine and check identified α against it."""
     sweep_prediction: bool = True
     """Fit the mirror's sweep; predict β when the reference strip is hidden."""
+    learn_background: bool = True
+    """Learn the step estimates and the catalogue from the background frames' crossings
+    (:meth:`Identifier.learn_background`) before the first frame, where the caller gives them:
+    the empty scene shows every stripe edge the laser crosses, so the first frames start with a
+    full catalogue instead of waiting a sweep period for one. Measured (detected features, 4 s
+    captures, the five background frames of the simulator; identified / gross, without → with):
+    causal walk 0.751 / 1.86 % → 0.784 / 1.85 %, occlude 0.811 / 2.43 % → 0.814 / 3.36 % (one
+    group of lines on a wrong plane, frames 34–43), objects 0.949 / 0.40 % → 0.953 / 0.40 %;
+    offline occlude 0.936 / 2.16 % → 0.939 / 1.62 %, walk and objects unchanged; two frames of
+    lag: walk 0.846 / 2.16 % → 0.856 / 2.08 %, occlude 0.896 / 3.80 % → 0.903 / 3.31 %,
+    objects 0.969 / 0.49 % → 0.974 / 0.48 %."""
     causal: bool = False
     """Live mode: use only past frames (no backward tracking, no lag)."""
     lag_frames: int | None = None
@@ -1482,6 +1493,51 @@ class Identifier:
             out.append(self._finalize(self.window.popleft()))
         return out
 
+    def learn_background(self, hline: HLine, vlines: VLines) -> int:
+        """Learn from one frame of the empty scene before the first :meth:`push`.
+
+        The frame's crossings (Eq. 4, with β from the reference strip, which nothing hides in
+        the empty scene) go into the step estimates and the plane catalogue; the frame is not
+        identified, not emitted and not tracked from, and the sweep fit does not see it (a
+        background frame's time is unknown). Does nothing with ``learn_background`` off, after
+        the first push, or where the frame's H-line misses the strip (laser off).
+
+        Parameters
+        ----------
+        hline : HLine
+            The background frame's H-line.
+        vlines : VLines
+            Its V-lines, detected on the whole frame (no silhouette to clip to).
+
+        Returns
+        -------
+        int
+            The crossings learnt from (0 if none).
+        """
+        if not self.cfg.learn_background or self._n_pushed:
+            return 0
+        H, W = self.rig.ir_camera.shape
+        if not isinstance(hline, HLine) or np.shape(hline.row_px) != (W,):
+            raise InputError(f"background frame: hline must be an HLine of {W} columns (the IR "
+                             f"camera's width), got {type(hline).__name__} {np.shape(getattr(hline, 'row_px', ()))}")
+        if not isinstance(vlines, VLines):
+            raise InputError(f"background frame: vlines must be a VLines, got {type(vlines).__name__}")
+        _check_vlines(vlines, self.rig, "background frame: vlines")
+        whole = np.ones((H, W), bool)
+        f = _Frame(-1, hline, vlines, whole, self.rig, self.cfg)
+        self._spacings.append(f.spacing_px)
+        self._spacings_vx.append(f.spacing_vx)
+        sp = self.spacing_px
+        f.neighbours(sp if np.isfinite(sp) else 2.0 * max(self.cfg.bridge_gap_px, 8), self.cfg)
+        beta, _ = strip_beta(hline, self.rig, np.zeros((H, W), bool),
+                             agree_px=self.cfg.strip_agree_px, min_columns=self.cfg.strip_min_columns,
+                             min_fraction=self.cfg.strip_min_fraction)
+        if not np.isfinite(beta):
+            return 0
+        f.beta = beta
+        self._intra(f, learn=True)
+        return int((np.isfinite(f.alpha_intra) & ~f.weak_intra).sum())
+
     # -- intra-frame ----------------------------------------------------------------------------
     def _intra(self, f: _Frame, *, learn: bool) -> None:
         alpha, ucol, n_rej, contour, check, weak = _crossings(f, self.rig, self.cfg)
@@ -2489,12 +2545,17 @@ def _line_fit_at_zero(x: np.ndarray, y: np.ndarray, *, fallback: np.ndarray) -> 
 # Convenience: a whole sequence at once
 # ----------------------------------------------------------------------------------------------
 
-def identify_sequence(rig: Rig, frames, config: IdentifyConfig = IdentifyConfig()) -> list[FrameLines]:
+def identify_sequence(rig: Rig, frames, config: IdentifyConfig = IdentifyConfig(),
+                      background=()) -> list[FrameLines]:
     """Identify an iterable of ``(index, hline, vlines, silhouette)``; all frames, in order.
 
-    Memory holds the results (not the window): use :class:`Identifier` directly to stream.
+    ``background``: ``(hline, vlines)`` of the empty scene's frames, learnt from first
+    (:meth:`Identifier.learn_background`). Memory holds the results (not the window): use
+    :class:`Identifier` directly to stream.
     """
     ident = Identifier(rig, config)
+    for hl, vl in background:
+        ident.learn_background(hl, vl)
     out: list[FrameLines] = []
     for index, hl, vl, sil in frames:
         out.extend(ident.push(index, hl, vl, sil))

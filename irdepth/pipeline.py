@@ -275,6 +275,62 @@ def recording_features(rec: Recording, *, live: bool = False) -> list[tuple]:
     return out
 
 
+def background_lines(bg_frames, *, height_px: float = HEIGHT_PX, hline_threshold: float = HLINE_THRESHOLD,
+                     edge_threshold: float = EDGE_THRESHOLD,
+                     strength_window_px: float = STRENGTH_WINDOW_PX, min_frames: int = 3) -> list[tuple]:
+    """The H-line and the V-lines of every background frame, for
+    :meth:`irdepth.identify.Identifier.learn_background`.
+
+    Each frame's H-line is cleaned (the XOR step) with the two background frames next to it in
+    the list, which show the laser at other rows (METHOD.md: background frames may show the
+    laser sweeping); the V-lines are detected on the whole frame, as the empty scene has no
+    silhouette to clip to. A frame with the laser off gives an H-line with no columns. With fewer
+    than ``min_frames`` frames there is nothing to clean an H-line with — the static bright
+    horizontal edges of the scene would pass for the laser and put wrong planes into the
+    catalogue — and the result is empty (measured on a 24-frame 320×240 objects capture with one
+    background frame: gross 2.7 % → 4.0 % when learnt from).
+
+    Parameters
+    ----------
+    bg_frames : sequence of ndarray (H, W)
+        The background IR frames, in the recording's order.
+    height_px, hline_threshold, edge_threshold, strength_window_px : float
+        The detectors' settings, as for the sequence's frames.
+    min_frames : int
+        Fewest background frames to learn from (each H-line is cleaned with two others).
+
+    Returns
+    -------
+    list of (HLine, VLines)
+    """
+    frames = list(bg_frames)
+    if len(frames) < max(min_frames, 1):
+        return []
+    cands = [hline_candidates(f, height_px=height_px, threshold=hline_threshold) for f in frames]
+    whole = np.ones(frames[0].shape[:2], bool) if frames else None
+    out = []
+    for k, frame in enumerate(frames):
+        others = sorted((j for j in range(len(frames)) if j != k), key=lambda j: (abs(j - k), j))[:2]
+        kw = {}
+        if others:
+            kw["prev_response"] = cands[others[0]][1]
+        if len(others) > 1:
+            kw["next_response"] = cands[others[1]][1]
+        mask, resp = cands[k]
+        hl = locate_hline(resp, mask, height_px=height_px, threshold=hline_threshold, **kw)
+        vl = detect_vlines(frame, whole, hline=hl, band_height_px=height_px, threshold=edge_threshold,
+                           strength_window_px=strength_window_px)
+        out.append((hl, vl))
+    return out
+
+
+def recording_background_lines(rec: Recording) -> list[tuple]:
+    """:func:`background_lines` of a recording's background frames with the detectors' default
+    settings (as :func:`recording_features`), for measurement with
+    ``identify_sequence(..., background=...)``."""
+    return background_lines(rec.background_ir())
+
+
 def _check_config(config: ReconstructConfig) -> None:
     """One-line InputError for a setting no stage can use."""
     def bad(name, why):
@@ -496,10 +552,17 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
             if shift:
                 bg_ir = bg_ir + np.float32(shift)
         bg_band = _background_band(bg_frames, laser_h)
+        bg_lines = (background_lines(bg_frames, height_px=laser_h, hline_threshold=tune["hline_threshold"],
+                                     edge_threshold=tune["edge_threshold"],
+                                     strength_window_px=tune["strength_window_px"])
+                    if icfg.learn_background else [])
         del bg_frames
     if icfg.bridge_gap_px is None:  # the gap the band cuts into a V-line
         icfg = dataclasses.replace(icfg, bridge_gap_px=band_gap_px(laser_h))
     ident = Identifier(rig, icfg)
+    with timer("identify"):
+        n_bg_crossings = sum(ident.learn_background(hl, vl) for hl, vl in bg_lines)
+    del bg_lines
     row_step = rig.vis_camera.fy_px / rig.ir_camera.fy_px   # VIS rows per IR row
     per_frame: list[dict] = []
     n_vis_total = sum(1 for k in range(rec.n_vis) if start <= rec.ir_frame_of_vis(k) < stop)
@@ -680,7 +743,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     summary = dict(
         irdepth_version=__version__, recording=str(rec.path), complete=True,
         ir_frames=[start, stop], n_ir=n_ir, n_vis=n_vis_done, causal=config.causal,
-        lag_frames=ident.lag,
+        lag_frames=ident.lag, background_crossings=n_bg_crossings,
         config=dataclasses.asdict(config), laser_height_px=laser_h,
         laser_height_measured=laser_h_measured, capture=tune, seconds=elapsed, ir_fps=n_ir / elapsed if elapsed > 0 else None,
         stage_ms_per_ir_frame={k: v / n_ir for k, v in timer.ms.items()},
