@@ -597,6 +597,32 @@ def _finite(name: str, v, *, lo: float | None = None, lo_open: bool = False,
         raise InputError(f"{name} must be a finite number {rng}".rstrip() + f", got {v!r}")
 
 
+def _unresolved_pixels(dense_m, mask, samples_m, cands: LineCandidates, done_seg) -> np.ndarray:
+    """Where the segments left unresolved lie: per segment the entries of its hypothesis nearest
+    to the dense surface (mean |z − D| over its entries on depth; the other hypotheses land a
+    parallax away), on silhouette pixels without a sample."""
+    out = np.zeros(mask.shape, bool)
+    v, u = cands.v, cands.u
+    on = mask[v, u] & (dense_m[v, u] > 0) & ~done_seg[cands.segment]
+    if not on.any():
+        return out
+    hyp = cands.hypothesis
+    n = np.bincount(hyp[on], minlength=cands.n_hypotheses)
+    tot = np.bincount(hyp[on], np.abs(cands.z_m[on] - dense_m[v[on], u[on]]),
+                      minlength=cands.n_hypotheses)
+    mean = np.where(n > 0, tot / np.maximum(n, 1), np.inf)
+    seg_of = np.full(cands.n_hypotheses, -1, np.int64)
+    seg_of[hyp[on]] = cands.segment[on]
+    h = np.flatnonzero(seg_of >= 0)
+    h = h[np.lexsort((mean[h], seg_of[h]))]
+    first = np.r_[True, seg_of[h][1:] != seg_of[h][:-1]]
+    best = np.zeros(cands.n_hypotheses, bool)
+    best[h[first]] = True
+    e = best[hyp]
+    out[v[e], u[e]] = True
+    return out & mask & ~(samples_m > 0)
+
+
 def fill_orphans(depth_m: np.ndarray, mask: np.ndarray, *, max_px: float) -> np.ndarray:
     """Give silhouette regions without any depth the depth of the nearest filled pixel.
 
@@ -1092,7 +1118,10 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
         is at most this many line spacings away (:func:`fill_orphans`); None: they stay empty.
     return_details : bool, default False
         Also return a dict: ``samples`` (H, W), the samples interpolated (filtered, candidates
-        added), and ``accepted_hypotheses``.
+        added), ``accepted_hypotheses``, and ``unresolved`` (H, W) bool, the silhouette pixels
+        without a sample that hold an entry of a segment none of whose hypotheses was accepted
+        (line evidence whose depth is unknown: there the depth is the surrounding surface's,
+        continued; :func:`irdepth.evaluate.dense_error_causes` counts the errors there).
     **kw
         Tuning parameters of the chosen interpolator (see its function).
 
@@ -1135,7 +1164,8 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
         _finite("candidate_reach_lines", candidate_reach_lines, lo=0.0, lo_open=True, none_ok=True)
     h, w = m.shape
     out = np.zeros((h, w), np.float32)
-    details = {"samples": np.zeros((h, w), np.float32), "accepted_hypotheses": 0}
+    details = {"samples": np.zeros((h, w), np.float32), "accepted_hypotheses": 0,
+               "unresolved": np.zeros((h, w), bool)}
     done = (lambda: (out, details)) if return_details else (lambda: out)
     # Work on the mask's bounding box grown by a pixel, so that a run reaching the crop's edge
     # is one reaching the image border
@@ -1157,9 +1187,11 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
     conf_c = None if confidence is None else np.asarray(confidence, np.float64)[box]
     res = fn(zc, mc, rgb=rgb_c, confidence=conf_c, focal_px=focal_px, **kw)
     n_acc = 0
-    if candidates is not None and candidates.n_hypotheses and candidate_rounds > 0:
+    cands = done_seg = None
+    if candidates is not None and candidates.n_hypotheses:
         cands = candidates.shifted(box[0].start, box[1].start, mc.shape)
         done_seg = np.zeros(len(cands.segment_pixels), bool)
+    if cands is not None and candidate_rounds > 0:
         reach = None
         if candidate_reach_lines is not None:
             reach = candidate_reach_lines * line_spacing_px(zc)
@@ -1190,5 +1222,7 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
         res = fill_orphans(res, mc, max_px=orphan_reach_lines * line_spacing_px(zc))
     details["samples"][box] = zc
     details["accepted_hypotheses"] = n_acc
+    if cands is not None and return_details:
+        details["unresolved"][box] = _unresolved_pixels(res, mc, zc, cands, done_seg)
     out[box] = res
     return done()

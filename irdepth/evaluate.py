@@ -14,6 +14,7 @@ Two kinds of functions live here, all pure on arrays:
   ``line_depth_split``         gross errors on and off the true depth discontinuities
   ``dense_metrics``            coverage, spill, median and 90th-percentile |z − z_true|
   ``mask_metrics``             IoU, recall, precision of a silhouette
+  ``dense_error_causes``       the dense map's gross pixels by cause (wrong line, unresolved, …)
   ===========================  =================================================================
 """
 from __future__ import annotations
@@ -1032,4 +1033,91 @@ def hline_plain_columns(depth_m: np.ndarray, laser_lit: np.ndarray, true_rows: n
     ok &= (n_lit > 0) & (last - first + 1 == n_lit)
     ok &= (n_lit >= min_lit * height_px) & (n_lit <= max_lit * height_px)
     out[cols] = ok
+    return out
+
+
+DENSE_CAUSES = ("wrong_line", "unresolved", "no_lines", "depth_step", "outline", "other")
+"""The classes of :func:`dense_error_causes`, in the order a gross pixel is attributed."""
+
+
+def dense_error_causes(depth_m: np.ndarray, true_depth_m: np.ndarray, true_mask: np.ndarray,
+                       samples_m: np.ndarray, *, unresolved: np.ndarray | None = None,
+                       gross_m: float = 0.05, near_px: float = 8.0, far_px: float = 16.0,
+                       step_radius_px: int = 3, outline_px: float = 3.0) -> dict:
+    """Where the gross errors of a dense depth map come from, one VIS frame.
+
+    A covered foreground pixel (true foreground with depth, as :func:`dense_metrics` counts
+    them) is gross if |z − z_true| > ``gross_m``. Each gross pixel goes to the first class of
+    :data:`DENSE_CAUSES` that applies:
+
+    ``wrong_line``
+        the nearest wrong sample (|sample − z_true| > ``gross_m``: a misidentified line) is
+        nearer than the nearest right one and at most ``near_px`` away;
+    ``unresolved``
+        a pixel of ``unresolved`` (line evidence of unknown depth, ``densify(...,
+        return_details=True)["unresolved"]``) is nearer than any sample: the depth there is the
+        neighbouring surface's, continued into a surface of its own (a swinging arm);
+    ``no_lines``
+        no right sample within ``far_px``;
+    ``depth_step``
+        within ``step_radius_px`` columns of a true depth discontinuity between two foreground
+        pixels (:func:`depth_edge_mask`, jump ``gross_m``);
+    ``outline``
+        within ``outline_px`` of the true foreground's edge;
+    ``other``.
+
+    Parameters
+    ----------
+    depth_m, true_depth_m : ndarray (H, W)
+        Dense and true depth, metres, 0 = none.
+    true_mask : ndarray (H, W) bool
+    samples_m : ndarray (H, W)
+        The samples the dense map was interpolated from, metres, 0 = none
+        (``densify(..., return_details=True)["samples"]``).
+    unresolved : ndarray (H, W) bool, optional
+    gross_m, near_px, far_px, step_radius_px, outline_px
+        As above (metres, pixels).
+
+    Returns
+    -------
+    dict
+        ``n_covered``, ``n_gross``, and per class its count (``n_<class>``) and its share of
+        the covered pixels (``<class>``); the shares add up to ``n_gross / n_covered``.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    z = np.asarray(depth_m, np.float64)
+    zt = np.asarray(true_depth_m, np.float64)
+    fg = np.asarray(true_mask, bool) & (zt > 0)
+    s = np.asarray(samples_m, np.float64)
+    covered = fg & np.isfinite(z) & (z > 0)
+    gross = covered & (np.abs(z - zt) > gross_m)
+    out = {"n_covered": int(covered.sum()), "n_gross": int(gross.sum())}
+
+    def dist_to(m):
+        return distance_transform_edt(~m) if m.any() else np.full(m.shape, np.inf)
+
+    has = np.isfinite(s) & (s > 0)
+    wrong = has & (zt > 0) & (np.abs(s - zt) > gross_m)
+    right = has & ~wrong
+    d_right, d_wrong, d_any = dist_to(right), dist_to(wrong), dist_to(has)
+    un = np.zeros(z.shape, bool) if unresolved is None else np.asarray(unresolved, bool)
+    # steps between two foreground pixels only (the outline is a class of its own)
+    with np.errstate(invalid="ignore"):
+        edge = depth_edge_mask(np.where(fg, zt, np.nan), jump_m=gross_m, radius_px=step_radius_px)
+    tests = {
+        "wrong_line": (d_wrong < d_right) & (d_wrong <= near_px),
+        "unresolved": dist_to(un & ~has) < d_any,
+        "no_lines": d_right > far_px,
+        "depth_step": edge,
+        "outline": distance_transform_edt(fg) <= outline_px,
+        "other": np.ones(z.shape, bool),
+    }
+    rest = gross.copy()
+    n = max(out["n_covered"], 1)
+    for name in DENSE_CAUSES:
+        c = int((rest & tests[name]).sum())
+        rest &= ~tests[name]
+        out["n_" + name] = c
+        out[name] = c / n
     return out

@@ -630,6 +630,35 @@ def test_unidentified_lines_off_the_surface_are_refused():
     assert np.array_equal(det["samples"], plain["samples"])
 
 
+def test_refused_lines_are_reported_where_they_lie():
+    """The refused lines of the case above (12 cm in front of the surface) come back as
+    ``unresolved``: every marked pixel within 3 VIS pixels (the parallax of one plane step at
+    2.4 m over the 8 cm baseline is about 3 px) of where the lines truly project, none on a
+    sample, and each unidentified line inside the silhouette marked along most of its rows."""
+    rig, sparse, mask, cands = _candidate_case(offset_m=0.12)
+    _, det = densify(sparse, mask, method="rowwise", return_details=True, candidates=cands)
+    un = det["unresolved"]
+    step = 16 / rig.ir_camera.fx_px
+    alphas = rig.sx_m / 2.5 + step * (np.arange(12) - 6.0) - 0.01
+    r, c, z, _ = _plane_scene(rig, lambda _: 2.38, alphas[1::2], np.arange(20, 100))
+    true_pos, _ = project_lines_to_vis(r, c, z, rig)
+    near = cv2.distanceTransform((true_pos <= 0).astype(np.uint8), cv2.DIST_L2, 3) <= 3
+    assert un.sum() > 0
+    assert (un & near).sum() == un.sum()
+    assert not (un & (det["samples"] > 0)).any()
+    lines_in = np.unique(np.flatnonzero((true_pos > 0).any(0) & mask.any(0)))
+    for col in lines_in:
+        assert un[:, max(col - 3, 0):col + 4].any(axis=1).sum() >= 0.8 * 80
+
+
+def test_resolved_lines_leave_nothing_unresolved_in_the_silhouette():
+    """When every unidentified line inside the silhouette is resolved, ``unresolved`` is empty."""
+    _, sparse, mask, cands = _candidate_case()
+    _, det = densify(sparse, mask, method="rowwise", return_details=True, candidates=cands)
+    assert det["accepted_hypotheses"] == 4
+    assert not det["unresolved"].any()
+
+
 def test_ambiguous_hypotheses_are_refused():
     """Two planes of one segment that fit the surface equally well: the margin test refuses."""
     from irdepth.project import LineCandidates
@@ -700,7 +729,8 @@ def test_new_densify_settings_are_checked():
     with pytest.raises(InputError, match="orphan_reach_lines"):
         densify(np.zeros((60, 80)), m, orphan_reach_lines=-3)
     # the details have the same keys whether or not there is anything to interpolate
-    assert set(densify(np.zeros((60, 80)), m, return_details=True)[1]) == {"samples", "accepted_hypotheses"}
+    keys = set(densify(np.zeros((60, 80)), m, return_details=True)[1])
+    assert keys == {"samples", "accepted_hypotheses", "unresolved"}
 
 
 def test_evidence_from_a_finer_vis_camera_is_kept():
