@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections import deque
 from dataclasses import dataclass, field, fields
 
@@ -375,8 +376,8 @@ class IdentifyConfig:
     0.40 %."""
     motion_causal_warmup: int | None = None
     """Frames pushed (the current one included) before the causal motion step runs; None: one sweep
-    period, ceil(ir_fps / sweep_hz) (15 if the rig gives no sweep rate), the time the H-line
-    takes to cross every row once. Measured as for ``motion_causal``: 8 frames gives occlude
+    period, ceil(ir_fps / sweep_hz) (15 if the rig gives no sweep rate), after which the H-line
+    has crossed every row at least once whatever the waveform (twice for a triangle). Measured as for ``motion_causal``: 8 frames gives occlude
     0.823 / 3.73 %, 30 frames 0.792 / 2.31 % (walk 0.738 / 1.82 %)."""
     motion_max_shift_px: int = 40
     """Largest sideways shift of the subject between frames searched, pixels."""
@@ -472,10 +473,11 @@ class IdentifyConfig:
             if isinstance(v, (int, float)) and not isinstance(v, bool):
                 if not math.isfinite(v) or v < 0:
                     fail(f.name, "must be a finite non-negative number")
-        if self.lag_frames is not None and (isinstance(self.lag_frames, bool) or not isinstance(self.lag_frames, int)):
-            fail("lag_frames", "expected an integer or None")
+        if self.lag_frames is not None and (isinstance(self.lag_frames, bool) or not isinstance(self.lag_frames, numbers.Integral)
+                                           or self.lag_frames < 0):
+            fail("lag_frames", "expected an integer >= 0 or None")
         w = self.motion_causal_warmup
-        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 0):
+        if w is not None and (isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 0):
             fail("motion_causal_warmup", "expected a whole number of frames or None")
         for name in ("link_min_score", "link_ambiguity", "count_min_shared", "outline_min_confidence",
                      "link_cover"):
@@ -1493,14 +1495,15 @@ class Identifier:
             out.append(self._finalize(self.window.popleft()))
         return out
 
-    def learn_background(self, hline: HLine, vlines: VLines) -> int:
+    def learn_background(self, hline: HLine, vlines: VLines, *, what: str = "background frame") -> int:
         """Learn from one frame of the empty scene before the first :meth:`push`.
 
         The frame's crossings (Eq. 4, with β from the reference strip, which nothing hides in
         the empty scene) go into the step estimates and the plane catalogue; the frame is not
-        identified, not emitted and not tracked from, and the sweep fit does not see it (a
-        background frame's time is unknown). Does nothing with ``learn_background`` off, after
-        the first push, or where the frame's H-line misses the strip (laser off).
+        identified, not emitted and not tracked from, its line spacing is not kept, and the
+        sweep fit does not see it (a background frame's time is unknown). Changes nothing, and
+        returns 0, with ``learn_background`` or ``intra`` off, after the first push, or where
+        the frame's H-line misses the strip (laser off).
 
         Parameters
         ----------
@@ -1508,34 +1511,41 @@ class Identifier:
             The background frame's H-line.
         vlines : VLines
             Its V-lines, detected on the whole frame (no silhouette to clip to).
+        what : str
+            How error messages name the frame.
 
         Returns
         -------
         int
-            The crossings learnt from (0 if none).
+            The crossings learnt from.
         """
-        if not self.cfg.learn_background or self._n_pushed:
-            return 0
         H, W = self.rig.ir_camera.shape
         if not isinstance(hline, HLine) or np.shape(hline.row_px) != (W,):
-            raise InputError(f"background frame: hline must be an HLine of {W} columns (the IR "
-                             f"camera's width), got {type(hline).__name__} {np.shape(getattr(hline, 'row_px', ()))}")
+            raise InputError(f"{what}: hline must be an HLine of {W} columns (the IR camera's "
+                             f"width), got {type(hline).__name__} {np.shape(getattr(hline, 'row_px', ()))}")
         if not isinstance(vlines, VLines):
-            raise InputError(f"background frame: vlines must be a VLines, got {type(vlines).__name__}")
-        _check_vlines(vlines, self.rig, "background frame: vlines")
-        whole = np.ones((H, W), bool)
-        f = _Frame(-1, hline, vlines, whole, self.rig, self.cfg)
-        self._spacings.append(f.spacing_px)
-        self._spacings_vx.append(f.spacing_vx)
-        sp = self.spacing_px
-        f.neighbours(sp if np.isfinite(sp) else 2.0 * max(self.cfg.bridge_gap_px, 8), self.cfg)
+            raise InputError(f"{what}: vlines must be a VLines, got {type(vlines).__name__}")
+        _check_vlines(vlines, self.rig, f"{what}: vlines")
+        if not (self.cfg.learn_background and self.cfg.intra) or self._n_pushed:
+            return 0
         beta, _ = strip_beta(hline, self.rig, np.zeros((H, W), bool),
                              agree_px=self.cfg.strip_agree_px, min_columns=self.cfg.strip_min_columns,
                              min_fraction=self.cfg.strip_min_fraction)
         if not np.isfinite(beta):
             return 0
+        f = _Frame(-1, hline, vlines, np.ones((H, W), bool), self.rig, self.cfg)
         f.beta = beta
-        self._intra(f, learn=True)
+        # The frame's own spacing scales the neighbour search and the crossings' step checks,
+        # for this frame only: the empty scene's spacing is not the subject's.
+        self._spacings.append(f.spacing_px)
+        self._spacings_vx.append(f.spacing_vx)
+        try:
+            sp = self.spacing_px
+            f.neighbours(sp if np.isfinite(sp) else 2.0 * max(self.cfg.bridge_gap_px, 8), self.cfg)
+            self._intra(f, learn=True)
+        finally:
+            self._spacings.pop()
+            self._spacings_vx.pop()
         return int((np.isfinite(f.alpha_intra) & ~f.weak_intra).sum())
 
     # -- intra-frame ----------------------------------------------------------------------------
@@ -2554,8 +2564,14 @@ def identify_sequence(rig: Rig, frames, config: IdentifyConfig = IdentifyConfig(
     :class:`Identifier` directly to stream.
     """
     ident = Identifier(rig, config)
-    for hl, vl in background:
-        ident.learn_background(hl, vl)
+    if background is None or isinstance(background, np.ndarray):
+        raise InputError("identify_sequence: background must be a sequence of (HLine, VLines) pairs "
+                         f"(pipeline.background_lines), got {type(background).__name__}")
+    for k, item in enumerate(background):
+        if not (isinstance(item, tuple) and len(item) == 2):
+            raise InputError(f"identify_sequence: background[{k}] must be an (HLine, VLines) pair, "
+                             f"got {type(item).__name__}")
+        ident.learn_background(*item, what=f"background frame {k}")
     out: list[FrameLines] = []
     for index, hl, vl, sil in frames:
         out.extend(ident.push(index, hl, vl, sil))

@@ -288,7 +288,9 @@ def background_lines(bg_frames, *, height_px: float = HEIGHT_PX, hline_threshold
     than ``min_frames`` frames there is nothing to clean an H-line with — the static bright
     horizontal edges of the scene would pass for the laser and put wrong planes into the
     catalogue — and the result is empty (measured on a 24-frame 320×240 objects capture with one
-    background frame: gross 2.7 % → 4.0 % when learnt from).
+    background frame: gross 2.7 % → 4.0 % when learnt from; two frames, each H-line cleaned with
+    the other only, were not measured, and three is also what the silhouette's background band
+    asks for).
 
     Parameters
     ----------
@@ -304,6 +306,11 @@ def background_lines(bg_frames, *, height_px: float = HEIGHT_PX, hline_threshold
     list of (HLine, VLines)
     """
     frames = list(bg_frames)
+    for k, f in enumerate(frames):
+        shape = np.shape(f)
+        if len(shape) != 2 or shape != np.shape(frames[0]):
+            raise InputError(f"background frame {k}: shape {shape}, expected a 2-D IR frame like "
+                             f"frame 0's {np.shape(frames[0])}")
     if len(frames) < max(min_frames, 1):
         return []
     cands = [hline_candidates(f, height_px=height_px, threshold=hline_threshold) for f in frames]
@@ -560,8 +567,9 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
     if icfg.bridge_gap_px is None:  # the gap the band cuts into a V-line
         icfg = dataclasses.replace(icfg, bridge_gap_px=band_gap_px(laser_h))
     ident = Identifier(rig, icfg)
-    with timer("identify"):
-        n_bg_crossings = sum(ident.learn_background(hl, vl) for hl, vl in bg_lines)
+    with timer("background"):  # once, before the first frame
+        n_bg_crossings = sum(ident.learn_background(hl, vl, what=f"{rec.path}: background frame {k}")
+                             for k, (hl, vl) in enumerate(bg_lines))
     del bg_lines
     row_step = rig.vis_camera.fy_px / rig.ir_camera.fy_px   # VIS rows per IR row
     per_frame: list[dict] = []

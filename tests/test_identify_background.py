@@ -76,28 +76,50 @@ def test_background_is_learnt_only_before_the_stream_and_only_with_the_laser_on(
     ident = Identifier(rec.rig)
     dark = HLine(row_px=np.full(W, np.nan))
     assert ident.learn_background(dark, bg[0][1]) == 0          # laser off: nothing to learn
-    assert ident.catalogue.n_trusted == 0
+    assert ident.catalogue.n_trusted == 0 and len(ident._spacings) == 0 and ident.steps() is None
+    assert ident.learn_background(*bg[0]) > 0
+    assert len(ident._spacings) == 0                            # the empty scene's spacing is not kept
+    assert Identifier(rec.rig, IdentifyConfig(intra=False)).learn_background(*bg[0]) == 0
     # Two background frames cannot clean an H-line (two others each): nothing is learnt.
     assert background_lines(rec.background_ir()[:2]) == [] and len(background_lines(rec.background_ir()[:3])) == 3
     ident.push(*feats[0])
     assert ident.learn_background(*bg[0]) == 0                  # too late: the stream has begun
+
+
+def test_bad_background_input_is_named(walk):
+    rec, feats, bg = walk
     with pytest.raises(InputError, match="background frame: hline must be an HLine of 320 columns"):
         Identifier(rec.rig).learn_background(HLine(row_px=np.zeros(10)), bg[0][1])
+    with pytest.raises(InputError, match=r"background\[0\] must be an \(HLine, VLines\) pair, got ndarray"):
+        identify_sequence(rec.rig, feats, background=list(rec.background_ir()))
+    with pytest.raises(InputError, match="background must be a sequence of"):
+        identify_sequence(rec.rig, feats, background=rec.background_ir())
+    with pytest.raises(InputError, match="background frame 1: vlines must be a VLines, got str"):
+        identify_sequence(rec.rig, feats, background=[bg[0], (bg[1][0], "lines")])
+    frames = list(rec.background_ir())
+    frames[2] = frames[2][:100]
+    with pytest.raises(InputError, match=r"background frame 2: shape \(100, 320\)"):
+        background_lines(frames)
 
 
 def test_reconstruct_learns_from_the_background_frames(walk, tmp_path):
-    """The pipeline learns from every background frame, with the detectors' settings it uses on
-    the sequence (the summary says which): the crossings it reports are those of
-    background_lines with those settings."""
+    """The pipeline learns from every background frame with the detectors' settings it uses on
+    the sequence (the summary says which; here a band height of 9 px instead of the default
+    7.5): the crossings it reports are those of background_lines with those settings, and not
+    those of the default settings."""
     rec, _, _ = walk
-    s = reconstruct(rec, OutputWriter(tmp_path / "on"), config=ReconstructConfig(preview=False), stop=4)
+    cfg = ReconstructConfig(preview=False, laser_height_px=9.0)
+    s = reconstruct(rec, OutputWriter(tmp_path / "on"), config=cfg, stop=4)
     cap = s["capture"]
+    assert s["laser_height_px"] == 9.0
     lines = background_lines(rec.background_ir(), height_px=s["laser_height_px"],
                              hline_threshold=cap["hline_threshold"], edge_threshold=cap["edge_threshold"],
                              strength_window_px=cap["strength_window_px"])
     ident = Identifier(rec.rig, IdentifyConfig(bridge_gap_px=band_gap_px(s["laser_height_px"])))
     expected = sum(ident.learn_background(hl, vl) for hl, vl in lines)
-    assert s["background_crossings"] == expected > 50
+    default = Identifier(rec.rig)
+    at_default = sum(default.learn_background(hl, vl) for hl, vl in recording_background_lines(rec))
+    assert s["background_crossings"] == expected > 50 and expected != at_default
     off = reconstruct(rec, OutputWriter(tmp_path / "off"), stop=4,
                       config=ReconstructConfig(preview=False, identify=IdentifyConfig(learn_background=False)))
     assert off["background_crossings"] == 0

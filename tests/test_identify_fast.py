@@ -18,7 +18,7 @@ import pytest
 
 import irdepth.identify as identify
 from irdepth.identify import Identifier, IdentifyConfig, PlaneCatalogue, identify_sequence
-from irdepth.pipeline import recording_features
+from irdepth.pipeline import recording_background_lines, recording_features
 from irdepth.recording import Recording
 from irdepth.rig import ReferenceStrip, StripeLight, default_rig
 from irdepth.sim.simulate import simulate
@@ -29,10 +29,15 @@ W, H = 320, 240
 
 
 @pytest.fixture(scope="module")
-def occlude(tmp_path_factory):
+def occlude_rec(tmp_path_factory):
     path = tmp_path_factory.mktemp("fast") / "occlude"
     simulate(path, scene="occlude", n_frames=20, rig=default_rig(W, H), seed=0, overwrite=True)
-    return recording_features(Recording(path)), Recording(path).rig
+    return Recording(path)
+
+
+@pytest.fixture(scope="module")
+def occlude(occlude_rec):
+    return recording_features(occlude_rec), occlude_rec.rig
 
 
 @pytest.fixture(scope="module")
@@ -59,9 +64,10 @@ def _run(features, rig, cfg, fast: bool, monkeypatch):
     return identify_sequence(rig, features, cfg)
 
 
-def _lockstep(features, rig, cfg, monkeypatch):
-    """Both paths side by side, push by push; after every push the window's state (α, method,
-    hops, blocked, refusals of every frame) must be identical too, not only the outputs."""
+def _lockstep(features, rig, cfg, monkeypatch, background=()):
+    """Both paths side by side, push by push (after learning from the same ``background``
+    frames); after every push the window's state (α, method, hops, blocked, refusals of every
+    frame) must be identical too, not only the outputs."""
     def same_state(fa, fb, when):
         assert np.array_equal(fa.alpha, fb.alpha, equal_nan=True), (when, fa.index)
         for name in ("method", "hops", "blocked"):
@@ -70,6 +76,13 @@ def _lockstep(features, rig, cfg, monkeypatch):
         assert list(fa.rejected.items()) == list(fb.rejected.items()), (when, fa.index)
 
     fast, ref = Identifier(rig, cfg), Identifier(rig, cfg)
+    for hl, vl in background:
+        monkeypatch.setattr(identify, "_FAST", True)
+        n_fast = fast.learn_background(hl, vl)
+        monkeypatch.setattr(identify, "_FAST", False)
+        assert ref.learn_background(hl, vl) == n_fast
+    for p in (1, -1):
+        assert np.array_equal(fast.catalogue.trusted(p), ref.catalogue.trusted(p))
     out_fast, out_ref = [], []
     frames = {}   # every frame that was in the window: its final state is compared at the end
     for feat in features:
@@ -131,6 +144,16 @@ def test_fast_equals_reference(scene, causal, request, monkeypatch):
     assert rej["counting"] > 0
     # Catalogue refusals: on the occlude scene (the short mirrored walk may have none).
     assert rej["catalogue"] > 0 or scene == "mirrored"
+
+
+def test_fast_equals_reference_with_the_background_learnt(occlude, occlude_rec, monkeypatch):
+    """The background frames' crossings learnt first (whole-frame lines: the compiled bridging
+    and neighbour kernels on the empty scene), then the stream, offline: identical."""
+    features, rig = occlude
+    bg = recording_background_lines(occlude_rec)
+    fast, ref = _lockstep(features, rig, IdentifyConfig(), monkeypatch, background=bg)
+    _assert_identical(fast, ref)
+    assert Identifier(rig).learn_background(*bg[0]) > 20
 
 
 def test_fast_equals_reference_without_catalogue(occlude, monkeypatch):

@@ -75,11 +75,21 @@ def test_motion_step_causal_uses_only_past_frames(run):
         np.testing.assert_array_equal(a.alpha, b.alpha)
 
 
-def test_causal_motion_step_waits_one_sweep_period(run):
+def test_causal_motion_step_waits_one_sweep_period(run, monkeypatch):
     """By default the causal step runs from the frame that completes one sweep period
     (ceil(30 fps / 2 Hz) = 15 pushed frames): the frames before it are exactly the ones without
     the step, and with the warm-up set to 0 the step identifies lines in them."""
     rec, feats = run
+    calls = []
+    real = Identifier._motion_pass
+
+    def spy(self, W):
+        calls.append(self._n_pushed)
+        return real(self, W)
+    monkeypatch.setattr(Identifier, "_motion_pass", spy)
+    identify_sequence(rec.rig, feats, IdentifyConfig(causal=True))
+    assert calls == list(range(15, len(feats) + 1)), calls
+    monkeypatch.setattr(Identifier, "_motion_pass", real)
     wait = int(np.ceil(rec.rig.timing.ir_fps_hz / rec.rig.laser.sweep_hz))
     assert wait == 15 and len(feats) > wait
     off = identify_sequence(rec.rig, feats, IdentifyConfig(causal=True, motion_causal=False))
