@@ -206,6 +206,8 @@ def main(argv=None) -> int:
             bg = recording_background_lines(rec) if source == "real" else ()
             rows = []
             for name, kw in variants:
+                if source != "real" and "no background" in name:
+                    continue  # the oracle learns from no background: the row would repeat
                 if source == "real" and kw.get("causal"):
                     f_use = recording_features(rec, live=True)
                 else:
