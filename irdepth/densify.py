@@ -1065,7 +1065,7 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
             candidate_tol_m: float = 0.04, candidate_margin_m: float = 0.05,
             candidate_min_pixels: int = 5, candidate_min_fraction: float = 0.2,
             candidate_confidence: float = 0.5, candidate_reach_lines: float | None = 1.5,
-            orphan_reach_lines: float | None = 6.0,
+            orphan_reach_lines: float | None = 6.0, max_reach_lines: float | None = None,
             return_details: bool = False, **kw):
     """Dense depth inside the silhouette from sparse projected depth (paper Section IV).
 
@@ -1116,6 +1116,13 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
     orphan_reach_lines : float or None, default 6.0
         Silhouette regions without any depth take the depth of the nearest filled pixel if it
         is at most this many line spacings away (:func:`fill_orphans`); None: they stay empty.
+    max_reach_lines : float or None, default None
+        Pixels farther than this many line spacings from every sample (the identified lines,
+        the accepted hypotheses) are left without depth, after all the filling: where the
+        lines of a whole region are unidentified, the fill would carry the depth of another
+        surface into it (an arm one plane step in front of the torso takes the torso's depth;
+        in the first frames of a live capture, a few H-line pixels at the outline give the
+        whole subject the wall's depth). None: every silhouette pixel gets a depth.
     return_details : bool, default False
         Also return a dict: ``samples`` (H, W), the samples interpolated (filtered, candidates
         added), ``accepted_hypotheses``, and ``unresolved`` (H, W) bool, the silhouette pixels
@@ -1154,6 +1161,7 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
                          f"{', '.join(sorted(DENSIFY_METHODS))}")
     d, m = _check(sparse_depth_m, mask, rgb, confidence)
     _finite("orphan_reach_lines", orphan_reach_lines, lo=0.0, lo_open=True, none_ok=True)
+    _finite("max_reach_lines", max_reach_lines, lo=0.0, lo_open=True, none_ok=True)
     if candidates is not None:
         _finite("candidate_rounds", candidate_rounds, lo=0.0)
         _finite("candidate_tol_m", candidate_tol_m, lo=0.0)
@@ -1220,6 +1228,9 @@ def densify(sparse_depth_m: np.ndarray, mask: np.ndarray, *, method: str | None 
             res = fn(zc, mc, rgb=rgb_c, confidence=conf_c, focal_px=focal_px, **kw)
     if orphan_reach_lines is not None and orphan_reach_lines > 0:
         res = fill_orphans(res, mc, max_px=orphan_reach_lines * line_spacing_px(zc))
+    if max_reach_lines is not None:
+        far = cv2.distanceTransform((zc <= 0).astype(np.uint8), cv2.DIST_L2, 3)
+        res = np.where(far > max_reach_lines * line_spacing_px(zc), 0.0, res).astype(res.dtype)
     details["samples"][box] = zc
     details["accepted_hypotheses"] = n_acc
     if cands is not None and return_details:

@@ -77,6 +77,17 @@ class ReconstructConfig:
     default, measured by :func:`irdepth.silhouette.background_noise_dn`."""
     densify_method: str | None = None
     """Interpolator of :func:`irdepth.densify.densify` (None: its default)."""
+    dense_reach_lines: float | None | str = "auto"
+    """Dense depth only within this many line spacings of a sample
+    (:func:`irdepth.densify.densify`'s ``max_reach_lines``); None: everywhere in the silhouette;
+    "auto": 3 in causal mode, None offline. Live, whole regions wait for the H-line to cross
+    them and the fill would give them another surface's depth. Measured (dense coverage / p90,
+    640×480, everywhere → 3 spacings): causal walk 2 s 0.984 / 190 mm → 0.913 / 55 mm, causal
+    walk with the light on the left 0.985 / 244 mm → 0.893 / 141 mm, causal objects 0.954 / 15.0
+    mm → 0.952 / 14.1 mm; offline walk 2 s 0.994 / 19.1 mm (unchanged), light on the left 0.991
+    / 29.9 → 0.987 / 28.1 mm, run 0.989 / 54 → 0.971 / 32 mm, dance 0.968 / 251 → 0.846 / 119
+    mm, occlude 4 s 0.983 / 15.1 → 0.970 / 13.1 mm, objects 0.9998 / 14.1 → 0.998 / 14.0 mm:
+    offline, most captures would fall below the 0.98 coverage goal, hence "auto"."""
     remove_shadow: bool = True
     """Remove the subject's cast shadow from the VIS silhouette."""
     line_evidence: bool = True
@@ -353,6 +364,10 @@ def _check_config(config: ReconstructConfig) -> None:
         k = getattr(config, name)
         if isinstance(k, bool) or not isinstance(k, int) or k < 0:
             bad(name, "must be an integer >= 0")
+    d = config.dense_reach_lines
+    if not (d is None or d == "auto" or (isinstance(d, (int, float)) and not isinstance(d, bool)
+                                         and math.isfinite(d) and d > 0)):
+        bad("dense_reach_lines", 'must be a positive number of line spacings, None or "auto"')
     r = config.noise_ref_dn
     if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
         bad("noise_ref_dn", "must be a positive number of DN")
@@ -541,6 +556,9 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         raise InputError(f"{rec.path}: frame range {start}:{stop} is empty (the recording has {rec.n_ir} IR frames)")
     _check_config(config)
     icfg = dataclasses.replace(config.identify, causal=config.causal)
+    dense_reach = config.dense_reach_lines
+    if dense_reach == "auto":
+        dense_reach = 3.0 if config.causal else None
     timer = _Timer()
     t_start = time.perf_counter()
     c_start = time.process_time()
@@ -612,6 +630,7 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
                                        extra_evidence=extra, evidence_row_step_px=row_step)
             with timer("densify"):
                 kw = {} if config.densify_method is None else {"method": config.densify_method}
+                kw["max_reach_lines"] = dense_reach
                 dense = densify(sp, vmask, rgb=rgb, confidence=spc, focal_px=rig.vis_camera.fx_px,
                                 candidates=cands, **kw)
             with timer("write"):

@@ -743,3 +743,22 @@ def test_evidence_from_a_finer_vis_camera_is_kept():
     assert _vertical_evidence(sp, 8).sum() == 0
     ev = _vertical_evidence(sp, 8, row_step_px=2.0)
     assert ev[22:256, 50].all() and 234 <= ev.sum() <= 240  # the run's ends within 2 rows
+
+
+def test_depth_only_within_reach_of_the_samples():
+    """max_reach_lines: a silhouette whose samples cover only its left part (lines 8 px apart,
+    columns 10–34) keeps depth within 2 line spacings (16 px) of a sample, chamfer distance,
+    and none beyond; without it the fill reaches every pixel."""
+    mask = np.zeros((40, 120), bool)
+    mask[5:35, 5:115] = True
+    sparse = np.zeros((40, 120), np.float32)
+    sparse[5:35, 10:35:8] = 2.0                  # columns 10, 18, 26, 34
+    rgb = np.zeros((40, 120, 3), np.uint8)
+    full = densify(sparse, mask, method="guided", rgb=rgb)
+    assert (full[mask] > 0).all()
+    near = densify(sparse, mask, method="guided", rgb=rgb, max_reach_lines=2.0)
+    assert (near[5:35, 5:50] > 0).all()          # up to 16 px right of column 34
+    assert (near[5:35, 52:] == 0).all()          # 18 px and more: nothing
+    np.testing.assert_array_equal(near[5:35, 5:50], full[5:35, 5:50])   # kept pixels unchanged
+    with pytest.raises(InputError, match="max_reach_lines"):
+        densify(sparse, mask, max_reach_lines=0.0)

@@ -22,6 +22,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="live with a delay: a frame is final once N later IR frames are seen "
                         "(default: one sweep period, about 15; ignored with --causal)")
     p.add_argument("--densify", default=None, help="interpolator (guided, membrane, rowwise; default guided)")
+    p.add_argument("--dense-reach", default="auto", metavar="N",
+                   help="dense depth only within N line spacings of a line sample; 'none': everywhere "
+                        "in the silhouette; 'auto' (default): 3 with --causal, everywhere offline")
     p.add_argument("--keep-shadow", action="store_true", help="do not remove the cast shadow from the VIS silhouette")
     p.add_argument("--no-catalogue", action="store_true", help="switch off the learned V-plane catalogue")
     p.add_argument("--no-sweep-prediction", action="store_true", help="switch off β prediction when the strip is hidden")
@@ -58,6 +61,7 @@ def parse_range(text: str | None, n: int) -> tuple[int, int]:
 
 def config_from_args(args):
     import dataclasses
+    import math
 
     from irdepth.identify import IdentifyConfig
     from irdepth.pipeline import ReconstructConfig
@@ -82,8 +86,19 @@ def config_from_args(args):
             raise InputError(f"--densify: unknown interpolator {args.densify!r}; known: {', '.join(INTERPOLATORS)}")
     if args.laser_height is not None and not args.laser_height > 0:
         raise InputError("--laser-height: must be positive")
+    reach = args.dense_reach
+    if reach not in ("auto", "none"):
+        try:
+            reach = float(reach)
+        except ValueError:
+            reach = -1.0
+        if not (math.isfinite(reach) and reach > 0):
+            raise InputError(f"--dense-reach: expected a positive number of line spacings, 'none' or 'auto', got {args.dense_reach!r}")
+    elif reach == "none":
+        reach = None
     return ReconstructConfig(causal=args.causal, identify=ic, laser_height_px=args.laser_height,
-                             densify_method=args.densify, remove_shadow=not args.keep_shadow, ply=args.ply,
+                             densify_method=args.densify, dense_reach_lines=reach,
+                             remove_shadow=not args.keep_shadow, ply=args.ply,
                              preview_video=args.preview_video)
 
 
