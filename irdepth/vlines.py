@@ -48,6 +48,28 @@ filters with the same compiled kernels — the two paths give the same segments)
    objects 0.9459 → 0.9467), but most of those lie 0.5–1.5 px off, at the end of the pattern,
    and the identification makes more gross errors with them (objects 687 → 830 gross line
    pixels; the walk with Sx < 0 flips, dense p90 32 → 63 mm), so it was not kept.
+3b. **Plateau fit** (:func:`_plateau_kernel`, ``plateau_fit``). Near the subject's outline
+   the envelopes, made over a period, cannot follow the stripe light's foreshortening, which
+   falls steeply over the last pixels before a limb: with the true envelopes (rendered
+   without the stripes) the edge pixels found 1–2 px from the outline on ``walk`` would lie
+   +0.08 px into the subject (median) instead of +0.33 px, and the recall of the edge pixels
+   before linking would be 0.956 instead of 0.933 (0.759 instead of 0.656 within 3 px of the
+   outline; 6 frames). So each edge's bright level is also taken from the frame beyond it: a
+   straight line through the ``plateau_samples`` (3) pixels of the bright side that begin
+   ``plateau_z`` (1.5) edge widths from the edge (the width σ of the Gaussian through the
+   frame's |gradient| there, at least ``plateau_min_sigma_px``) and end before the next
+   strong edge of the other polarity, half a period out at most; the frame is normalised
+   by that line and the dark envelope, and the vertex of its gradient's peak (re-centred on
+   the peak's column, up to twice) replaces the column where the line's slope is at least
+   ``plateau_min_slope`` (8 %) of the level per pixel — a flat plateau leaves the column as
+   it was (a fronto-parallel board's median error stays 0.051 px) — and the column moves by
+   at most ``plateau_max_move_px`` (1). Mirror-symmetric as step 2. Measured
+   (``bench/bench_features.py``, 30 frames, 640×480, off → on): recall 0.910 → 0.917 on
+   ``walk`` (0.591 → 0.636 within 3 px of the outline; found pixels on no true edge 16.1 →
+   14.9 %), 0.926 → 0.925 on the objects (0.618 → 0.633 within 3 px; 6.5 → 6.2 %), planes
+   unchanged; end to end (``irdepth reconstruct`` + ``evaluate_sequence``, 2 s, 640×480:
+   dense p90, gross line pixels) walk 19.0 → 17.9 mm, 2.07 → 1.93 %; walk with Sx < 0
+   29.9 → 28.1 mm, 2.04 → 1.63 %; objects 14.1 → 13.1 mm, 0.42 → 0.26 %.
 4. **Polarity**: the sign of the gradient (+1 dark→bright read left to right).
 5. **Clipping to the silhouette**: edge pixels outside it are dropped.
 6. **Linking** row to row into segments of one polarity (numba, :func:`_link_kernel`): a pixel
@@ -317,13 +339,21 @@ def _envelope_kernel(sm, inside, r, rs):
     return bright, dark, span
 
 
+PLATEAU_MIN_SLOPE = 0.08
+"""Default least relative slope of the bright plateau (per pixel) at which the plateau fit
+replaces an edge's column (:func:`edge_pixels`, ``plateau_min_slope``)."""
+
+
 ENVELOPE_FLOOR_DN = 2.0
 """Least E − D of the normalisation, 8-bit DN (below it the pattern has no contrast)."""
 
 
 def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "gaussian",
                 silhouette=None, normalize: bool = True, period_px: float = STRENGTH_WINDOW_PX,
-                envelope_guard: float = 0.25, envelope_guard_rule: str = "all"):
+                envelope_guard: float = 0.25, envelope_guard_rule: str = "all",
+                plateau_fit: bool = True, plateau_min_slope: float = PLATEAU_MIN_SLOPE,
+                plateau_z: float = 1.5, plateau_samples: int = 3,
+                plateau_max_move_px: float = 1.0, plateau_min_sigma_px: float = 0.9):
     """Edge pixels of one frame: thinned horizontal-gradient maxima with sub-pixel column.
 
     Parameters
@@ -357,6 +387,20 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
         ``silhouette``, against the range of those inside (outside it there are no envelopes,
         and a side where they collapse — a shadow without the pattern — is 0 in the
         normalised frame). See the module notes, step 3.
+    plateau_fit : bool, keyword-only
+        Refit each edge pixel inside ``silhouette`` with the bright level taken from the
+        plateau beyond it (default True; module notes, step 3b).
+    plateau_min_slope : float, keyword-only
+        Least slope of that level, as a share of the level (less the dark envelope) per pixel,
+        for the refitted column to be used (default 0.08).
+    plateau_z : float, keyword-only
+        Where the plateau begins, in edge widths σ from the edge (default 1.5).
+    plateau_samples : int, keyword-only
+        Pixels of the plateau fitted (default 3; at least 2).
+    plateau_max_move_px : float, keyword-only
+        Greatest move of a column by the refit, pixels (default 1).
+    plateau_min_sigma_px : float, keyword-only
+        Least edge width σ, pixels (default 0.9: the plateau begins at least 1.35 px out).
 
     Returns
     -------
@@ -378,6 +422,10 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     ins = None if silhouette is None else check_mask(silhouette, "silhouette", (H, W))
     guard = _check_guard(envelope_guard)
     any_rule = _check_guard_rule(envelope_guard_rule)
+    plat = _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
+                         plateau_max_move_px, plateau_min_sigma_px)
+    if (normalize or plat is not None) and not (math.isfinite(period_px) and period_px >= 2):
+        raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
     # Horizontal gradient: [1, 2, 1]/4 across rows, then the difference of neighbouring columns,
     # which sits between them (column c + ½). Its support is two columns, not three as a
     # central difference's: an edge next to the subject's outline is less pulled by it.
@@ -387,11 +435,10 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     Wg = g.shape[1]
     valid = np.zeros(g.shape, bool)
     gn = g
-    if normalize:
-        if not (math.isfinite(period_px) and period_px >= 2):
-            raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
-        m = np.ones((H, W), np.uint8) if ins is None else ins.view(np.uint8)
+    m = np.ones((H, W), np.uint8) if ins is None else ins.view(np.uint8)
+    if normalize or plat is not None:
         E, D, span = _envelopes(sm, m, period_px)
+    if normalize:
         nrm = (sm - D) / np.maximum(E - D, np.float32(ENVELOPE_FLOOR_DN))
         gn = nrm[:, 1:] - nrm[:, :-1]
         # Where the envelopes hold the edge: the closing less the opening, before their
@@ -464,8 +511,171 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     off = np.clip(off, -0.5, 0.5).astype(np.float64)
     off = np.where(e > c, 0.5 * (e - c), off)
     pol = np.where(g[r, c] > 0, 1, -1).astype(np.int8)
-    return (r.astype(np.int32), c.astype(np.float64) + 0.5 + off, pol,
-            mag[r, c].astype(np.float32))
+    col = c.astype(np.float64) + 0.5 + off
+    st = mag[r, c].astype(np.float32)
+    if plat is not None and len(r):
+        # Step 3b, on the pixels that the silhouette keeps (their rounded column inside it).
+        use = m[r, np.clip(np.rint(col).astype(np.int64), 0, W - 1)] > 0
+        col = _plateau_fit(sm, D, m, r, col, pol, st, use, period_px, plat,
+                           subpixel == "gaussian")
+        o = np.lexsort((col, r))
+        r, col, pol, st = r[o], col[o], pol[o], st[o]
+    return r.astype(np.int32), col, pol, st
+
+
+# ----------------------------------------------------------------------------------------------
+# Plateau fit: the bright level followed up to the edge (steep shading at a limb)
+# ----------------------------------------------------------------------------------------------
+
+@numba.njit(cache=True, nogil=True)
+def _plateau_kernel(sm, dark, inside, rows, cols, pols, strength, use, reach, z, n_samples,
+                    min_sigma, max_sigma, min_slope, max_move, rel_strength, floor_dn, gaussian):
+    """Columns of the edge pixels after the plateau fit (see :func:`edge_pixels`, step 3b).
+
+    ``sm`` is the smoothed frame, ``dark`` the dark envelope, ``inside`` the (H, W) uint8
+    silhouette; the pixels are grouped by row, and only those with ``use`` are
+    refitted or looked at as neighbours. Returns the new columns (the old ones where the fit
+    does not apply).
+    """
+    H, W = sm.shape
+    n = rows.shape[0]
+    out = cols.copy()
+    # The pixels of each pixel's row: row_a[i] … row_b[i] − 1.
+    row_a = np.empty(n, np.int64)
+    row_b = np.empty(n, np.int64)
+    ra = 0
+    while ra < n:
+        rb = ra
+        while rb < n and rows[rb] == rows[ra]:
+            rb += 1
+        for q in range(ra, rb):
+            row_a[q] = ra
+            row_b[q] = rb
+        ra = rb
+    ns = max(n_samples, 2)
+    us = np.empty(ns)
+    ys = np.empty(ns)
+    nv = np.empty(4)
+    for i in range(n):
+        if not use[i]:
+            continue
+        r = rows[i]
+        s = 1 if pols[i] > 0 else -1
+        col = cols[i]
+        done = False
+        kap = 0.0
+        for it in range(3):
+            done = False
+            # The gradient between columns k and k + 1 nearest the column; at a whole column
+            # (the centre of a tie, a clamped vertex) the stronger of the two, none if equal.
+            k = int(math.floor(col))
+            if col == k:
+                if k < 1 or k > W - 2:
+                    break
+                ga = abs(sm[r, k] - sm[r, k - 1])
+                gb = abs(sm[r, k + 1] - sm[r, k])
+                if ga == gb:
+                    break
+                if ga > gb:
+                    k -= 1
+            if k < 1 or k > W - 3:
+                break
+            # Width of the edge: the Gaussian through the frame's |gradient| at k − 1 … k + 1.
+            g0 = abs(sm[r, k] - sm[r, k - 1])
+            g1 = abs(sm[r, k + 1] - sm[r, k])
+            g2 = abs(sm[r, k + 2] - sm[r, k + 1])
+            den = math.log(max(g0, 1e-3)) - 2.0 * math.log(max(g1, 1e-3)) + \
+                math.log(max(g2, 1e-3))
+            sig = math.sqrt(-1.0 / den) if den < 0 else max_sigma
+            sig = min(max(sig, min_sigma), max_sigma)
+            # The next strong edge of the other polarity on the bright side ends the plateau.
+            lim = np.inf
+            for j in range(row_a[i], row_b[i]):
+                d = (cols[j] - col) * s
+                if d > 0 and d < lim and use[j] and pols[j] != pols[i] and \
+                        strength[j] >= rel_strength * strength[i]:
+                    lim = d
+            start = col + s * z * sig
+            u = int(math.ceil(start)) if s > 0 else int(math.floor(start))
+            m = 0
+            while m < n_samples and 0 <= u < W and inside[r, u] and abs(u - col) <= reach \
+                    and abs(u - col) <= lim - z * sig:
+                us[m] = u
+                ys[m] = sm[r, u]
+                m += 1
+                u += s
+            if m < 2:
+                break
+            # The bright level: a straight line through the plateau's samples.
+            mu = 0.0
+            my = 0.0
+            for q in range(m):
+                mu += us[q]
+                my += ys[q]
+            mu /= m
+            my /= m
+            suu = 0.0
+            suy = 0.0
+            for q in range(m):
+                suu += (us[q] - mu) ** 2
+                suy += (us[q] - mu) * (ys[q] - my)
+            b = suy / suu if suu > 0 else 0.0
+            kap = s * b / max(my + b * (col - mu) - 0.5 * (dark[r, k] + dark[r, k + 1]),
+                              floor_dn)
+            # The frame normalised by that level and the dark envelope, its gradient's peak.
+            for q in range(4):
+                uu = k - 1 + q
+                nv[q] = (sm[r, uu] - dark[r, uu]) / max(my + b * (uu - mu) - dark[r, uu],
+                                                         floor_dn)
+            v0 = abs(nv[1] - nv[0])
+            v1 = s * (nv[2] - nv[1])
+            v2 = abs(nv[3] - nv[2])
+            if not (v1 > v0 and v1 > v2):
+                if it < 2 and v2 != v0:
+                    col += 1.0 if v2 > v0 else -1.0   # the peak is a column further on
+                    continue
+                break
+            new = k + 0.5 + _vertex(v0, v1, v2, gaussian, 1e-4)
+            done = True
+            if abs(new - col) < 0.01:
+                col = new
+                break
+            col = new
+        if done and abs(kap) >= min_slope and abs(col - cols[i]) <= max_move:
+            out[i] = col
+    return out
+
+
+def _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
+                  plateau_max_move_px, plateau_min_sigma_px):
+    """Checked parameters of :func:`_plateau_kernel` (None: no plateau fit)."""
+    for name, v in (("plateau_min_slope", plateau_min_slope), ("plateau_z", plateau_z),
+                    ("plateau_max_move_px", plateau_max_move_px),
+                    ("plateau_min_sigma_px", plateau_min_sigma_px)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise InputError(f"{name} must be a number >= 0, got {v!r}")
+    if not (isinstance(plateau_samples, (int, np.integer)) and plateau_samples >= 2):
+        raise InputError(f"plateau_samples must be a whole number >= 2, got {plateau_samples!r}")
+    if not plateau_fit:
+        return None
+    return (float(plateau_z), int(plateau_samples), float(plateau_min_sigma_px),
+            max(2.0, float(plateau_min_sigma_px)), float(plateau_min_slope),
+            float(plateau_max_move_px), 0.5)
+
+
+def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, period_px, args, gaussian):
+    """:func:`_plateau_kernel` on pixels in any order; returns the new columns in their order."""
+    if args is None or len(r) == 0:
+        return c
+    o = np.lexsort((c, r))
+    z, ns, smin, smax, kmin, move, rel = args
+    new = _plateau_kernel(sm, dark, inside_u8, r[o].astype(np.int64), c[o].astype(np.float64),
+                          p[o].astype(np.int64), st[o].astype(np.float64), use[o],
+                          0.5 * float(period_px), z, ns, smin, smax, kmin, move, rel,
+                          ENVELOPE_FLOOR_DN, gaussian)
+    out = np.empty_like(c, np.float64)
+    out[o] = new
+    return out
 
 
 def _check_guard(v) -> float:
@@ -1317,7 +1527,11 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
                   envelope_guard_rule: str = "all",
                   min_pattern_support: float = 0.2, pattern_tol: float = 0.15,
                   pattern_ratio: float = 0.7, pattern_max_gap: float = 1.0,
-                  crowded_gap: float = 0.3125, crowded_max_px: int | None = None) -> VLines:
+                  crowded_gap: float = 0.3125, crowded_max_px: int | None = None,
+                  plateau_fit: bool = True, plateau_min_slope: float = PLATEAU_MIN_SLOPE,
+                  plateau_z: float = 1.5, plateau_samples: int = 3,
+                  plateau_max_move_px: float = 1.0,
+                  plateau_min_sigma_px: float = 0.9) -> VLines:
     """V-line segments of one IR frame, clipped to its silhouette.
 
     Parameters
@@ -1331,6 +1545,10 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
         up to ``band_gap_rows`` are bridged.
     threshold, subpixel, normalize, envelope_guard, envelope_guard_rule : keyword-only
         See :func:`edge_pixels` (defaults 3 DN/px, ``"gaussian"``, True, 0.25, ``"all"``).
+    plateau_fit, plateau_min_slope, plateau_z, plateau_samples, plateau_max_move_px, \
+plateau_min_sigma_px : keyword-only
+        See :func:`edge_pixels` (defaults True, 0.08, 1.5, 3, 1 px, 0.9 px); the plateau ends
+        at half of ``period_px``.
     period_px : float, optional, keyword-only
         Stripe period of the envelopes (:func:`stripe_envelopes`), pixels; None (the default):
         ``strength_window_px``, which is one stripe period too (the pipeline sets it from the
@@ -1392,7 +1610,9 @@ crowded_gap, crowded_max_px : keyword-only
         raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
     pat = _pattern_args(min_pattern_support, per, pattern_tol, pattern_ratio, pattern_max_gap)
     crowd = _crowded_args(crowded_gap, crowded_max_px, per, H)
-    if normalize:
+    plat = _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
+                         plateau_max_move_px, plateau_min_sigma_px)
+    if normalize or plat is not None:
         sm = cv2.filter2D(img, cv2.CV_32F, _ROWS_121, borderType=cv2.BORDER_REPLICATE)
         E, D, span = _envelopes(sm, ins, per)
     else:
@@ -1400,6 +1620,14 @@ crowded_gap, crowded_max_px : keyword-only
     r, c, p, st = _edge_kernel(img, np.float32(threshold), subpixel == "gaussian", ins, E, D,
                                span, bool(normalize), np.float32(guard),
                                np.float32(ENVELOPE_FLOOR_DN), any_rule)
+    if plat is not None and len(r):
+        # Step 3b; a pixel whose new column rounds outside the silhouette is dropped, as
+        # link_edges drops it.
+        c = _plateau_fit(sm, D, ins, r, c, p, st, np.ones(len(r), np.bool_), per, plat,
+                         subpixel == "gaussian")
+        keep = ins[r, np.clip(np.rint(c).astype(np.int64), 0, W - 1)] > 0
+        o = np.lexsort((c[keep], r[keep]))
+        r, c, p, st = r[keep][o], c[keep][o], p[keep][o], st[keep][o]
     vl = _link(r, c, p, st.astype(np.float64), ins, band, H, link_px, start_link_px,
                max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px,
                split=sp, weak=weak, pattern=pat)

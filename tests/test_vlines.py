@@ -35,6 +35,10 @@ TOL = dict(
     false_worse=0.0,          # "any" may not find more false pixels (measured 0.376 → 0.363)
     error_px=0.12,            # median |column − true column| of the matched (measured 0.107)
     col_px=1e-4,              # mirrored edge columns
+    rim_plateau_gain=0.03,    # true edges within 3 px of the outline found within 0.5 px,
+                              # plateau fit on over off (measured +0.041: 0.586 → 0.627)
+    rim_bias_drop_px=0.03,    # … the median signed error into the subject of those found
+                              # within 1.5 px drops by (measured 0.042: 0.307 → 0.265 px)
 )
 
 
@@ -50,7 +54,8 @@ def walk(tmp_path_factory):
     bg = background_model(rec.background_ir())
     cands = [hline_candidates(f) for f in frames]
     n = rec.n_ir
-    out = dict(frames=frames, sil=[], hline=[], fg=[], tv=[], vl={"all": [], "any": []})
+    out = dict(frames=frames, sil=[], hline=[], fg=[], tv=[],
+               vl={"all": [], "any": [], "plateau": []})
     for i in range(n):
         p, q = (i - 1, i + 1) if 0 < i < n - 1 else ((1, 2) if i == 0 else (n - 2, n - 3))
         h = locate_hline(cands[i][1], cands[i][0], prev_response=cands[p][1],
@@ -63,9 +68,10 @@ def walk(tmp_path_factory):
         out["fg"].append(fg)
         out["tv"].append(ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"], lit,
                                         mask=fg))
-        for rule in ("all", "any"):
+        for rule in ("all", "any"):   # the guard's rules, without the plateau fit
             out["vl"][rule].append(detect_vlines(frames[i], s, hline=h,
-                                                 envelope_guard_rule=rule))
+                                                 envelope_guard_rule=rule, plateau_fit=False))
+        out["vl"]["plateau"].append(detect_vlines(frames[i], s, hline=h))   # the defaults
     return out
 
 
@@ -101,11 +107,14 @@ def test_vline_recall_and_precision_vs_truth_and_the_any_rule_finds_more(walk):
     assert rec_any["median_error_px"] <= TOL["error_px"], rec_any
 
 
-def test_vline_any_rule_compiled_path_equals_edge_pixels_then_link_edges(walk):
+@pytest.mark.parametrize("run, kw", [("any", dict(envelope_guard_rule="any", plateau_fit=False)),
+                                     ("plateau", dict())])
+def test_vline_any_rule_and_plateau_compiled_path_equals_edge_pixels_then_link_edges(walk, run,
+                                                                                    kw):
     for i in (3, 8):
         f, s, h = walk["frames"][i], walk["sil"][i], walk["hline"][i]
-        fast = walk["vl"]["any"][i]
-        r, c, p, st = edge_pixels(f, silhouette=s, envelope_guard_rule="any")
+        fast = walk["vl"][run][i]
+        r, c, p, st = edge_pixels(f, silhouette=s, **kw)
         slow = link_edges(r, c, p, (H, W), strength=st, inside=s, band=band_mask(h, (H, W)))
         assert fast.n_segments == slow.n_segments > 20
         np.testing.assert_array_equal(fast.row, slow.row)
@@ -138,13 +147,14 @@ def _terminator_rows(phase, width=96):
     return np.repeat(row[None], 9, axis=0).astype(np.float32), edges
 
 
-def _terminator_errors(rule, lo, hi):
+def _terminator_errors(rule, lo, hi, plateau_fit=False):
     err = []
     for phase in np.arange(0, 16, 0.5):
         img, edges = _terminator_rows(phase)
         sil = np.ones(img.shape, bool)
         sil[:, :8] = False
-        r, c, _, _ = edge_pixels(img, silhouette=sil, envelope_guard_rule=rule)
+        r, c, _, _ = edge_pixels(img, silhouette=sil, envelope_guard_rule=rule,
+                                 plateau_fit=plateau_fit)
         c = c[r == 4]
         err += [np.min(np.abs(c - e)) for e in edges[(edges > lo) & (edges < hi)]]
     return np.array(err)
@@ -166,6 +176,64 @@ def test_vline_any_rule_locates_edges_next_to_a_shadow_without_the_pattern():
     assert np.mean(e_any) <= 0.2 and np.max(e_any) <= 0.25, e_any
     e_all, e_any = _terminator_errors("all", 40, 70), _terminator_errors("any", 40, 70)
     np.testing.assert_array_equal(e_all, e_any)
+
+
+def test_vline_plateau_fit_follows_the_rising_light_next_to_a_shadow():
+    # The same rows with the default rule: where it falls back to the plain gradient, the
+    # plateau fit normalises by the bright level fitted beyond the edge instead. Measured
+    # mean |error| 0.213 → 0.100 px, max 0.384 → 0.181 at 2–9 px from the shadow; beyond,
+    # where the light no longer rises steeply, the columns are the same.
+    e_off, e_on = (_terminator_errors("all", 22, 29, plateau_fit=f) for f in (False, True))
+    assert len(e_on) == 14
+    assert np.mean(e_on) <= 0.12 and np.max(e_on) <= 0.2, e_on
+    assert np.mean(e_on) <= 0.6 * np.mean(e_off), (e_off, e_on)
+    e_off, e_on = (_terminator_errors("all", 29, 70, plateau_fit=f) for f in (False, True))
+    np.testing.assert_array_equal(e_off, e_on)
+
+
+def _rim_signed_errors(run, key, rim_px=3.0):
+    """Signed error, positive into the subject, of the nearest found pixel of the same
+    polarity in the row (nan where none within 1.5 px), for every true foreground edge pixel
+    within ``rim_px`` of the true outline."""
+    out = []
+    for i, v in enumerate(run["vl"][key]):
+        tr, tc, _, tp, on = run["tv"][i]
+        fg = run["fg"][i]
+        fr, fc, fp = v.row, v.col_px, v.polarity[v.segment_of_pixel]
+        for k in np.flatnonzero(on):
+            row, x = fg[tr[k]], tc[k]
+            left = np.flatnonzero(~row[:int(x) + 1])
+            right = np.flatnonzero(~row[int(x) + 1:])
+            dl = x - left[-1] if len(left) else np.inf
+            dr = right[0] + int(x) + 1 - x if len(right) else np.inf
+            if min(dl, dr) > rim_px:
+                continue
+            inward = 1.0 if dl < dr else -1.0
+            sel = (fr == tr[k]) & (fp == tp[k])
+            e = fc[sel] - x
+            e = e[np.argmin(np.abs(e))] * inward if sel.any() else np.nan
+            out.append(e if abs(e) <= 1.5 else np.nan)
+    return np.array(out)
+
+
+def test_vline_plateau_fit_moves_the_edges_next_to_the_outline_onto_the_true_edge(walk):
+    # Within 3 px of the subject's outline the stripe light's foreshortening falls steeply
+    # towards the limb and tilts each edge into the subject; the plateau fit takes the bright
+    # level from the samples beyond the edge. Measured (12 frames, 320×240), plateau fit off
+    # → on: of the 1 590 true edge pixels there, found within 0.5 px 0.586 → 0.627; median
+    # signed error of those found within 1.5 px +0.307 → +0.265 px (into the subject); recall
+    # of all the foreground edge pixels 0.846 → 0.853, found pixels on no true edge 34.5 →
+    # 33.3 %. (At 640×480, 30 frames, bench_features: walk recall 0.910 → 0.917.)
+    e_off, e_on = _rim_signed_errors(walk, "all"), _rim_signed_errors(walk, "plateau")
+    assert len(e_on) > 1500
+    ok_off, ok_on = np.mean(np.abs(e_off) <= 0.5), np.mean(np.abs(e_on) <= 0.5)
+    bias_off, bias_on = np.nanmedian(e_off), np.nanmedian(e_on)
+    assert ok_on >= ok_off + TOL["rim_plateau_gain"], (ok_off, ok_on)
+    assert bias_on <= bias_off - TOL["rim_bias_drop_px"], (bias_off, bias_on)
+    rec_off, _, prec_off = _figures(walk, "all")
+    rec_on, _, prec_on = _figures(walk, "plateau")
+    assert rec_on["recall"] >= TOL["recall_all"], rec_on
+    assert prec_on["false_fraction"] <= prec_off["false_fraction"], (prec_off, prec_on)
 
 
 def test_vline_any_rule_keeps_the_plain_gradient_on_a_lone_blurred_step():
@@ -203,4 +271,20 @@ def test_vline_bad_guard_rule_is_refused_by_message(kw):
     with pytest.raises(InputError, match="envelope_guard_rule must be one of all, any"):
         detect_vlines(img, **kw)
     with pytest.raises(InputError, match="envelope_guard_rule must be one of all, any"):
+        edge_pixels(img, **kw)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(plateau_samples=1), "plateau_samples must be a whole number >= 2"),
+    (dict(plateau_samples=2.5), "plateau_samples must be a whole number >= 2"),
+    (dict(plateau_z=-1.0), "plateau_z must be a number >= 0"),
+    (dict(plateau_min_slope=float("nan")), "plateau_min_slope must be a number >= 0"),
+    (dict(plateau_max_move_px=None), "plateau_max_move_px must be a number >= 0"),
+])
+def test_vline_bad_plateau_parameters_are_refused_by_message(kw, match):
+    img = np.zeros((20, 40), np.uint8)
+    img[:, 10:18] = 200
+    with pytest.raises(InputError, match=match):
+        detect_vlines(img, **kw)
+    with pytest.raises(InputError, match=match):
         edge_pixels(img, **kw)
