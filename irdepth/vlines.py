@@ -63,7 +63,8 @@ filters with the same compiled kernels — the two paths give the same segments)
    the peak's column, up to twice) replaces the column where the line's slope is at least
    ``plateau_min_slope`` (8 %) of the level per pixel — a flat plateau leaves the column as
    it was (a fronto-parallel board's median error stays 0.051 px) — and the column moves by
-   at most ``plateau_max_move_px`` (1). Mirror-symmetric as step 2. Measured
+   at most ``plateau_max_move_px`` (1); of two pixels of one polarity that it brings within
+   0.05 px of each other in a row the weaker is dropped. Mirror-symmetric as step 2. Measured
    (``bench/bench_features.py``, 30 frames, 640×480, off → on): recall 0.910 → 0.917 on
    ``walk`` (0.591 → 0.636 within 3 px of the outline; found pixels on no true edge 16.1 →
    14.9 %), 0.926 → 0.925 on the objects (0.618 → 0.633 within 3 px; 6.5 → 6.2 %), planes
@@ -516,10 +517,9 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     if plat is not None and len(r):
         # Step 3b, on the pixels that the silhouette keeps (their rounded column inside it).
         use = m[r, np.clip(np.rint(col).astype(np.int64), 0, W - 1)] > 0
-        col = _plateau_fit(sm, D, m, r, col, pol, st, use, period_px, plat,
-                           subpixel == "gaussian")
-        o = np.lexsort((col, r))
-        r, col, pol, st = r[o], col[o], pol[o], st[o]
+        col, keep = _plateau_fit(sm, D, m, r, col, pol, st, use, period_px, plat,
+                                 subpixel == "gaussian")
+        r, col, pol, st = _row_major(r[keep], col[keep], pol[keep], st[keep])
     return r.astype(np.int32), col, pol, st
 
 
@@ -529,13 +529,14 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
 
 @numba.njit(cache=True, nogil=True)
 def _plateau_kernel(sm, dark, inside, rows, cols, pols, strength, use, reach, z, n_samples,
-                    min_sigma, max_sigma, min_slope, max_move, rel_strength, floor_dn, gaussian):
+                    min_sigma, max_sigma, min_slope, max_move, rel_strength, floor_dn, gaussian,
+                    same_px):
     """Columns of the edge pixels after the plateau fit (see :func:`edge_pixels`, step 3b).
 
     ``sm`` is the smoothed frame, ``dark`` the dark envelope, ``inside`` the (H, W) uint8
-    silhouette; the pixels are grouped by row, and only those with ``use`` are
+    silhouette; the pixels are sorted by row, then column, and only those with ``use`` are
     refitted or looked at as neighbours. Returns the new columns (the old ones where the fit
-    does not apply).
+    does not apply) and which pixels to keep.
     """
     H, W = sm.shape
     n = rows.shape[0]
@@ -589,12 +590,18 @@ def _plateau_kernel(sm, dark, inside, rows, cols, pols, strength, use, reach, z,
             sig = math.sqrt(-1.0 / den) if den < 0 else max_sigma
             sig = min(max(sig, min_sigma), max_sigma)
             # The next strong edge of the other polarity on the bright side ends the plateau.
+            # (The pixels of a row are sorted by column: the search stops beyond the reach.)
             lim = np.inf
-            for j in range(row_a[i], row_b[i]):
+            far = reach + z * max_sigma + 2.0
+            j = i + s
+            while row_a[i] <= j < row_b[i]:
                 d = (cols[j] - col) * s
+                if d > far:
+                    break
                 if d > 0 and d < lim and use[j] and pols[j] != pols[i] and \
                         strength[j] >= rel_strength * strength[i]:
                     lim = d
+                j += s
             start = col + s * z * sig
             u = int(math.ceil(start)) if s > 0 else int(math.floor(start))
             m = 0
@@ -643,7 +650,19 @@ def _plateau_kernel(sm, dark, inside, rows, cols, pols, strength, use, reach, z,
             col = new
         if done and abs(kap) >= min_slope and abs(col - cols[i]) <= max_move:
             out[i] = col
-    return out
+    # Two pixels of one polarity that the refit brought within same_px of each other in a row
+    # are one edge: the weaker is dropped (both kept if equally strong, as in the mirror).
+    keep = np.ones(n, np.bool_)
+    for i in range(n):
+        if not use[i] or out[i] == cols[i]:
+            continue
+        for j in range(row_a[i], row_b[i]):
+            if j != i and use[j] and pols[j] == pols[i] and abs(out[j] - out[i]) < same_px:
+                if strength[i] < strength[j]:
+                    keep[i] = False
+                elif strength[j] < strength[i]:
+                    keep[j] = False
+    return out, keep
 
 
 def _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
@@ -664,18 +683,41 @@ def _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
 
 
 def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, period_px, args, gaussian):
-    """:func:`_plateau_kernel` on pixels in any order; returns the new columns in their order."""
+    """:func:`_plateau_kernel` on pixels in any order: (the new columns, which pixels to keep)
+    in their order. Of two ``use`` pixels of one polarity in a row that the refit brings
+    within ``_SAME_EDGE_PX`` of each other, the weaker is dropped (both kept if equally
+    strong, so that the rule is the same in the mirror image)."""
     if args is None or len(r) == 0:
-        return c
-    o = np.lexsort((c, r))
+        return c, np.ones(len(r), bool)
+    r = np.asarray(r, np.int64)
+    c = np.asarray(c, np.float64)
+    # Row-major order, as both callers give it already (else sorted here).
+    ordered = bool(np.all((r[1:] > r[:-1]) | ((r[1:] == r[:-1]) & (c[1:] >= c[:-1]))))
+    o = slice(None) if ordered else np.lexsort((c, r))
     z, ns, smin, smax, kmin, move, rel = args
-    new = _plateau_kernel(sm, dark, inside_u8, r[o].astype(np.int64), c[o].astype(np.float64),
-                          p[o].astype(np.int64), st[o].astype(np.float64), use[o],
-                          0.5 * float(period_px), z, ns, smin, smax, kmin, move, rel,
-                          ENVELOPE_FLOOR_DN, gaussian)
-    out = np.empty_like(c, np.float64)
+    new, keep = _plateau_kernel(sm, dark, inside_u8, r[o], c[o], np.asarray(p, np.int64)[o],
+                                np.asarray(st, np.float64)[o], np.asarray(use, np.bool_)[o],
+                                0.5 * float(period_px), z, ns, smin, smax, kmin, move, rel,
+                                ENVELOPE_FLOOR_DN, gaussian, _SAME_EDGE_PX)
+    if ordered:
+        return new, keep
+    out = np.empty(len(r), np.float64)
+    kp = np.empty(len(r), bool)
     out[o] = new
-    return out
+    kp[o] = keep
+    return out, kp
+
+
+def _row_major(r, c, *rest):
+    """The arrays sorted by row, then column (r, c); unchanged if they are already."""
+    if np.all((r[1:] > r[:-1]) | ((r[1:] == r[:-1]) & (c[1:] >= c[:-1]))):
+        return (r, c) + rest
+    o = np.lexsort((c, r))
+    return (r[o], c[o]) + tuple(a[o] for a in rest)
+
+
+_SAME_EDGE_PX = 0.05
+"""Two refitted edge pixels of one polarity closer than this in a row are one edge."""
 
 
 def _check_guard(v) -> float:
@@ -1623,11 +1665,10 @@ crowded_gap, crowded_max_px : keyword-only
     if plat is not None and len(r):
         # Step 3b; a pixel whose new column rounds outside the silhouette is dropped, as
         # link_edges drops it.
-        c = _plateau_fit(sm, D, ins, r, c, p, st, np.ones(len(r), np.bool_), per, plat,
-                         subpixel == "gaussian")
-        keep = ins[r, np.clip(np.rint(c).astype(np.int64), 0, W - 1)] > 0
-        o = np.lexsort((c[keep], r[keep]))
-        r, c, p, st = r[keep][o], c[keep][o], p[keep][o], st[keep][o]
+        c, keep = _plateau_fit(sm, D, ins, r, c, p, st, np.ones(len(r), np.bool_), per, plat,
+                               subpixel == "gaussian")
+        keep &= ins[r, np.clip(np.rint(c).astype(np.int64), 0, W - 1)] > 0
+        r, c, p, st = _row_major(r[keep], c[keep], p[keep], st[keep])
     vl = _link(r, c, p, st.astype(np.float64), ins, band, H, link_px, start_link_px,
                max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px,
                split=sp, weak=weak, pattern=pat)
