@@ -58,19 +58,31 @@ filters with the same compiled kernels — the two paths give the same segments)
    straight line through the ``plateau_samples`` (3) pixels of the bright side that begin
    ``plateau_z`` (1.5) edge widths from the edge (the width σ of the Gaussian through the
    frame's |gradient| there, at least ``plateau_min_sigma_px``) and end before the next
-   strong edge of the other polarity, half a period out at most; the frame is normalised
-   by that line and the dark envelope, and the vertex of its gradient's peak (re-centred on
-   the peak's column, up to twice) replaces the column where the line's slope is at least
-   ``plateau_min_slope`` (8 %) of the level per pixel — a flat plateau leaves the column as
-   it was (a fronto-parallel board's median error stays 0.051 px) — and the column moves by
-   at most ``plateau_max_move_px`` (1); of two pixels of one polarity that it brings within
-   0.05 px of each other in a row the weaker is dropped. Mirror-symmetric as step 2. Measured
-   (``bench/bench_features.py``, 30 frames, 640×480, off → on): recall 0.910 → 0.917 on
-   ``walk`` (0.591 → 0.636 within 3 px of the outline; found pixels on no true edge 16.1 →
-   14.9 %), 0.926 → 0.925 on the objects (0.618 → 0.633 within 3 px; 6.5 → 6.2 %), planes
-   unchanged; end to end (``irdepth reconstruct`` + ``evaluate_sequence``, 2 s, 640×480:
-   dense p90, gross line pixels) walk 19.0 → 17.9 mm, 2.07 → 1.93 %; walk with Sx < 0
-   29.9 → 28.1 mm, 2.04 → 1.63 %; objects 14.1 → 13.1 mm, 0.42 → 0.26 %.
+   strong edge of the other polarity, half a period out at most, and at least
+   ``plateau_margin_px`` (2) inside the silhouette (whose outline can lie a pixel or two
+   beyond the subject's, on the wall, whose stripes then made the plateau); the frame is
+   normalised by that
+   line and the dark envelope, and the vertex of its gradient's peak (re-centred on the
+   peak's column, up to twice) replaces the column where the line's slope is at least
+   ``plateau_min_slope`` (5 %) of the level per pixel — a flat plateau leaves the column as
+   it was (a fronto-parallel board's median error stays 0.048 px) — and the column moves by
+   at most ``plateau_max_move_px`` (1.5); of two pixels of one polarity that it brings within
+   0.05 px of each other in a row the weaker is dropped. Mirror-symmetric as step 2. It
+   helps the edges whose dark side faces the outline (their plateau lies inside: found
+   within 0.5 px 2–3 px from the outline 0.70 → 0.88 on ``walk``, 1–2 px 0.44 → 0.58), not
+   those whose bright side faces it (0.69 → 0.69; 0.66 without the margin: the plateau is
+   cut by the outline or lies on the wall). Measured (``bench/bench_features.py``, 30 frames, 640×480, off → on): recall
+   0.910 → 0.918 on ``walk`` (0.591 → 0.645 within 3 px of the outline; found pixels on no
+   true edge 16.1 → 14.3 %; median error on flat surfaces 0.062 → 0.067 px), 0.926 → 0.925
+   on the objects (0.618 → 0.631 within 3 px, 0.940 → 0.938 further in; 6.5 → 6.0 %; flat
+   0.039 → 0.041 px), planes unchanged (0.999; flat 0.048 px); 1–5 ms more per frame. End
+   to end (``irdepth reconstruct`` + ``evaluate_sequence``, 640×480; dense p90, gross line
+   pixels, identified fraction): walk 2 s 19.0 → 17.1 mm, 2.07 → 1.88 %, 0.920 → 0.914;
+   walk with Sx < 0 29.9 → 27.1 mm, 2.04 → 1.60 %, 0.877 → 0.876; objects 14.1 → 13.0 mm,
+   0.42 → 0.24 %, 0.970 → 0.966; walk 4 s 24.1 → 20.9 mm, 2.20 → 1.88 %; occlude 4 s 17.1 →
+   15.1 mm, 2.16 → 1.85 %. (Snapping every found pixel within 1.5 px of a true edge onto it
+   would give 16.9 mm on the 2 s walk when done within 3 px of the outline, 15.1 mm
+   everywhere: the error left is as much inside as at the rim.)
 4. **Polarity**: the sign of the gradient (+1 dark→bright read left to right).
 5. **Clipping to the silhouette**: edge pixels outside it are dropped.
 6. **Linking** row to row into segments of one polarity (numba, :func:`_link_kernel`): a pixel
@@ -340,7 +352,7 @@ def _envelope_kernel(sm, inside, r, rs):
     return bright, dark, span
 
 
-PLATEAU_MIN_SLOPE = 0.08
+PLATEAU_MIN_SLOPE = 0.05
 """Default least relative slope of the bright plateau (per pixel) at which the plateau fit
 replaces an edge's column (:func:`edge_pixels`, ``plateau_min_slope``)."""
 
@@ -354,7 +366,8 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
                 envelope_guard: float = 0.25, envelope_guard_rule: str = "all",
                 plateau_fit: bool = True, plateau_min_slope: float = PLATEAU_MIN_SLOPE,
                 plateau_z: float = 1.5, plateau_samples: int = 3,
-                plateau_max_move_px: float = 1.0, plateau_min_sigma_px: float = 0.9):
+                plateau_max_move_px: float = 1.5, plateau_min_sigma_px: float = 0.9,
+                plateau_margin_px: float = 2.0):
     """Edge pixels of one frame: thinned horizontal-gradient maxima with sub-pixel column.
 
     Parameters
@@ -393,15 +406,18 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
         plateau beyond it (default True; module notes, step 3b).
     plateau_min_slope : float, keyword-only
         Least slope of that level, as a share of the level (less the dark envelope) per pixel,
-        for the refitted column to be used (default 0.08).
+        for the refitted column to be used (default 0.05).
     plateau_z : float, keyword-only
         Where the plateau begins, in edge widths σ from the edge (default 1.5).
     plateau_samples : int, keyword-only
         Pixels of the plateau fitted (default 3; at least 2).
     plateau_max_move_px : float, keyword-only
-        Greatest move of a column by the refit, pixels (default 1).
+        Greatest move of a column by the refit, pixels (default 1.5).
     plateau_min_sigma_px : float, keyword-only
         Least edge width σ, pixels (default 0.9: the plateau begins at least 1.35 px out).
+    plateau_margin_px : float, keyword-only
+        Least distance of the plateau's pixels from the outside of ``silhouette``, pixels
+        (default 2: the silhouette's outline can lie a pixel or two beyond the subject's).
 
     Returns
     -------
@@ -424,7 +440,7 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     guard = _check_guard(envelope_guard)
     any_rule = _check_guard_rule(envelope_guard_rule)
     plat = _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
-                         plateau_max_move_px, plateau_min_sigma_px)
+                         plateau_max_move_px, plateau_min_sigma_px, plateau_margin_px)
     if (normalize or plat is not None) and not (math.isfinite(period_px) and period_px >= 2):
         raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
     # Horizontal gradient: [1, 2, 1]/4 across rows, then the difference of neighbouring columns,
@@ -666,11 +682,12 @@ def _plateau_kernel(sm, dark, inside, rows, cols, pols, strength, use, reach, z,
 
 
 def _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
-                  plateau_max_move_px, plateau_min_sigma_px):
+                  plateau_max_move_px, plateau_min_sigma_px, plateau_margin_px):
     """Checked parameters of :func:`_plateau_kernel` (None: no plateau fit)."""
     for name, v in (("plateau_min_slope", plateau_min_slope), ("plateau_z", plateau_z),
                     ("plateau_max_move_px", plateau_max_move_px),
-                    ("plateau_min_sigma_px", plateau_min_sigma_px)):
+                    ("plateau_min_sigma_px", plateau_min_sigma_px),
+                    ("plateau_margin_px", plateau_margin_px)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
             raise InputError(f"{name} must be a number >= 0, got {v!r}")
     if not (isinstance(plateau_samples, (int, np.integer)) and plateau_samples >= 2):
@@ -679,7 +696,7 @@ def _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
         return None
     return (float(plateau_z), int(plateau_samples), float(plateau_min_sigma_px),
             max(2.0, float(plateau_min_sigma_px)), float(plateau_min_slope),
-            float(plateau_max_move_px), 0.5)
+            float(plateau_max_move_px), 0.5, float(plateau_margin_px))
 
 
 def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, period_px, args, gaussian):
@@ -694,8 +711,13 @@ def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, period_px, args, gaussia
     # Row-major order, as both callers give it already (else sorted here).
     ordered = bool(np.all((r[1:] > r[:-1]) | ((r[1:] == r[:-1]) & (c[1:] >= c[:-1]))))
     o = slice(None) if ordered else np.lexsort((c, r))
-    z, ns, smin, smax, kmin, move, rel = args
-    new, keep = _plateau_kernel(sm, dark, inside_u8, r[o], c[o], np.asarray(p, np.int64)[o],
+    z, ns, smin, smax, kmin, move, rel, margin = args
+    # The plateau's pixels lie at least ``margin`` inside the silhouette: its outline can lie
+    # a pixel or two beyond the subject's, on the wall.
+    deep = inside_u8
+    if margin > 0:
+        deep = (cv2.distanceTransform(inside_u8, cv2.DIST_L2, 3) >= margin).view(np.uint8)
+    new, keep = _plateau_kernel(sm, dark, deep, r[o], c[o], np.asarray(p, np.int64)[o],
                                 np.asarray(st, np.float64)[o], np.asarray(use, np.bool_)[o],
                                 0.5 * float(period_px), z, ns, smin, smax, kmin, move, rel,
                                 ENVELOPE_FLOOR_DN, gaussian, _SAME_EDGE_PX)
@@ -1572,8 +1594,9 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
                   crowded_gap: float = 0.3125, crowded_max_px: int | None = None,
                   plateau_fit: bool = True, plateau_min_slope: float = PLATEAU_MIN_SLOPE,
                   plateau_z: float = 1.5, plateau_samples: int = 3,
-                  plateau_max_move_px: float = 1.0,
-                  plateau_min_sigma_px: float = 0.9) -> VLines:
+                  plateau_max_move_px: float = 1.5,
+                  plateau_min_sigma_px: float = 0.9,
+                  plateau_margin_px: float = 2.0) -> VLines:
     """V-line segments of one IR frame, clipped to its silhouette.
 
     Parameters
@@ -1588,9 +1611,9 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
     threshold, subpixel, normalize, envelope_guard, envelope_guard_rule : keyword-only
         See :func:`edge_pixels` (defaults 3 DN/px, ``"gaussian"``, True, 0.25, ``"all"``).
     plateau_fit, plateau_min_slope, plateau_z, plateau_samples, plateau_max_move_px, \
-plateau_min_sigma_px : keyword-only
-        See :func:`edge_pixels` (defaults True, 0.08, 1.5, 3, 1 px, 0.9 px); the plateau ends
-        at half of ``period_px``.
+plateau_min_sigma_px, plateau_margin_px : keyword-only
+        See :func:`edge_pixels` (defaults True, 0.05, 1.5, 3, 1.5 px, 0.9 px, 2 px); the
+        plateau ends at half of ``period_px``.
     period_px : float, optional, keyword-only
         Stripe period of the envelopes (:func:`stripe_envelopes`), pixels; None (the default):
         ``strength_window_px``, which is one stripe period too (the pipeline sets it from the
@@ -1653,7 +1676,7 @@ crowded_gap, crowded_max_px : keyword-only
     pat = _pattern_args(min_pattern_support, per, pattern_tol, pattern_ratio, pattern_max_gap)
     crowd = _crowded_args(crowded_gap, crowded_max_px, per, H)
     plat = _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
-                         plateau_max_move_px, plateau_min_sigma_px)
+                         plateau_max_move_px, plateau_min_sigma_px, plateau_margin_px)
     if normalize or plat is not None:
         sm = cv2.filter2D(img, cv2.CV_32F, _ROWS_121, borderType=cv2.BORDER_REPLICATE)
         E, D, span = _envelopes(sm, ins, per)

@@ -40,13 +40,14 @@ TOL = dict(
     hline_planes_recall=0.945,   # planes 320×240 (measured 0.962)
     hline_planes_false=0.045,    # … (measured 0.032)
     hline_error_px=0.1,          # median |row − true row| (measured 0.05–0.065)
-    vline_recall_interior=0.915,  # ≥ 3 px from the outline (measured 0.923; 0.937 without the
-                                 # crowded-segment filter, 0.960 without that and the
-                                 # pattern-support filter: at 320×240 an arm is narrower than
-                                 # a stripe period; at 640×480 0.971 → 0.970 → 0.960)
-    vline_recall_all=0.84,       # all foreground edge pixels (measured 0.846; 0.855 without
-                                 # the crowded-segment filter, 0.884 without that and the
-                                 # pattern-support filter)
+    vline_recall_interior=0.91,  # ≥ 3 px from the outline (measured 0.915; 0.923 without the
+                                 # plateau fit, 0.937 without that and the crowded-segment
+                                 # filter, 0.960 without those and the pattern-support
+                                 # filter: at 320×240 an arm is narrower than a stripe
+                                 # period; at 640×480 0.971 → 0.970 → 0.960)
+    vline_recall_all=0.84,       # all foreground edge pixels (measured 0.851; 0.846 without
+                                 # the plateau fit, 0.855 without that and the crowded-segment
+                                 # filter, 0.884 without those and the pattern-support filter)
     vline_board_error_px=0.15,   # fronto-parallel board (measured 0.054)
     vline_mixed=0.03,
     vline_split_off=0.8,         # mixed segments' wrong pixels after / before the split (0.66)
@@ -767,7 +768,8 @@ def test_vline_envelope_normalisation_removes_the_pull_of_shading_to_at_most_0_1
     # Stripes of period 16 px (soft edges, σ 1 px) under a shading that falls by 3 % of its
     # middle value per pixel towards the left (a limb): the plain gradient peak is pulled
     # towards the bright side by up to 0.14 px where the light is dim; dividing by the
-    # envelopes leaves at most 0.1 px, a third on average.
+    # envelopes leaves at most 0.1 px, a third on average (both without the plateau fit,
+    # which takes the tilt out of the plain gradient too: 0.07 px at most).
     x = np.arange(96, dtype=np.float64)
     edges = 8.3 + 8.0 * np.arange(10)                       # +, −, +, … (period 16)
     t = sum((1 if k % 2 == 0 else -1) * 0.5 * (1 + erf((x - e) / math.sqrt(2)))
@@ -777,7 +779,7 @@ def test_vline_envelope_normalisation_removes_the_pull_of_shading_to_at_most_0_1
     inner = edges[3:-2]          # lit well enough, and not at the ends of the pattern
     err = {}
     for norm in (False, True):
-        r, c, p, _ = edge_pixels(img, normalize=norm)
+        r, c, p, _ = edge_pixels(img, normalize=norm, plateau_fit=False)
         c = c[r == 10]
         err[norm] = np.array([c[np.argmin(np.abs(c - e))] - e for e in inner])
     assert np.max(np.abs(err[False])) >= 0.12, err[False]     # measured 0.14

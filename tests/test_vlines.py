@@ -26,8 +26,9 @@ from irdepth.vlines import detect_vlines, edge_pixels, link_edges
 
 W, H = 320, 240
 TOL = dict(
-    recall_all=0.84,          # default rule, all foreground edge pixels (measured 0.846; 0.857
-                              # without the crowded-segment filter)
+    recall_all=0.84,          # default rule, all foreground edge pixels, without the plateau
+                              # fit (measured 0.846; 0.857 without the crowded-segment filter;
+                              # 0.851 with the plateau fit)
     recall_gain=0.004,        # "any" over "all" (measured +0.0056: 0.857 → 0.863)
     rim_gain=0.007,           # … of those within 3 px of the outline (measured 0.694 → 0.704)
     false_all=0.40,           # found pixels with no true edge within 0.5 px (measured 0.376;
@@ -35,10 +36,10 @@ TOL = dict(
     false_worse=0.0,          # "any" may not find more false pixels (measured 0.376 → 0.363)
     error_px=0.12,            # median |column − true column| of the matched (measured 0.107)
     col_px=1e-4,              # mirrored edge columns
-    rim_plateau_gain=0.03,    # true edges within 3 px of the outline found within 0.5 px,
-                              # plateau fit on over off (measured +0.041: 0.586 → 0.627)
-    rim_bias_drop_px=0.03,    # … the median signed error into the subject of those found
-                              # within 1.5 px drops by (measured 0.042: 0.307 → 0.265 px)
+    rim_plateau_gain=0.04,    # true edges within 3 px of the outline found within 0.5 px,
+                              # plateau fit on over off (measured +0.055: 0.586 → 0.640)
+    rim_bias_drop_px=0.04,    # … the median signed error into the subject of those found
+                              # within 1.5 px drops by (measured 0.056: 0.307 → 0.251 px)
 )
 
 
@@ -181,13 +182,16 @@ def test_vline_any_rule_locates_edges_next_to_a_shadow_without_the_pattern():
 def test_vline_plateau_fit_follows_the_rising_light_next_to_a_shadow():
     # The same rows with the default rule: where it falls back to the plain gradient, the
     # plateau fit normalises by the bright level fitted beyond the edge instead. Measured
-    # mean |error| 0.213 → 0.100 px, max 0.384 → 0.181 at 2–9 px from the shadow; beyond,
-    # where the light no longer rises steeply, the columns are the same.
+    # mean |error| 0.213 → 0.088 px, max 0.384 → 0.181 at 2–9 px from the shadow; 9–20 px
+    # out 0.0686 → 0.0682 (one edge of 42 moves); beyond, where the light no longer rises,
+    # the columns are the same.
     e_off, e_on = (_terminator_errors("all", 22, 29, plateau_fit=f) for f in (False, True))
     assert len(e_on) == 14
-    assert np.mean(e_on) <= 0.12 and np.max(e_on) <= 0.2, e_on
-    assert np.mean(e_on) <= 0.6 * np.mean(e_off), (e_off, e_on)
-    e_off, e_on = (_terminator_errors("all", 29, 70, plateau_fit=f) for f in (False, True))
+    assert np.mean(e_on) <= 0.11 and np.max(e_on) <= 0.2, e_on
+    assert np.mean(e_on) <= 0.5 * np.mean(e_off), (e_off, e_on)
+    e_off, e_on = (_terminator_errors("all", 29, 40, plateau_fit=f) for f in (False, True))
+    assert np.mean(e_on) <= np.mean(e_off) + 1e-3 and np.max(e_on) <= np.max(e_off) + 1e-3
+    e_off, e_on = (_terminator_errors("all", 40, 70, plateau_fit=f) for f in (False, True))
     np.testing.assert_array_equal(e_off, e_on)
 
 
@@ -220,10 +224,10 @@ def test_vline_plateau_fit_moves_the_edges_next_to_the_outline_onto_the_true_edg
     # Within 3 px of the subject's outline the stripe light's foreshortening falls steeply
     # towards the limb and tilts each edge into the subject; the plateau fit takes the bright
     # level from the samples beyond the edge. Measured (12 frames, 320×240), plateau fit off
-    # → on: of the 1 590 true edge pixels there, found within 0.5 px 0.586 → 0.627; median
-    # signed error of those found within 1.5 px +0.307 → +0.265 px (into the subject); recall
-    # of all the foreground edge pixels 0.846 → 0.853, found pixels on no true edge 34.5 →
-    # 33.3 %. (At 640×480, 30 frames, bench_features: walk recall 0.910 → 0.917.)
+    # → on: of the 1 590 true edge pixels there, found within 0.5 px 0.586 → 0.640; median
+    # signed error of those found within 1.5 px +0.307 → +0.251 px (into the subject); recall
+    # of all the foreground edge pixels 0.846 → 0.851, found pixels on no true edge 34.5 →
+    # 33.0 %. (At 640×480, 30 frames, bench_features: walk recall 0.910 → 0.918.)
     e_off, e_on = _rim_signed_errors(walk, "all"), _rim_signed_errors(walk, "plateau")
     assert len(e_on) > 1500
     ok_off, ok_on = np.mean(np.abs(e_off) <= 0.5), np.mean(np.abs(e_on) <= 0.5)
