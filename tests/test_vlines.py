@@ -193,6 +193,16 @@ def test_vline_plateau_fit_follows_the_rising_light_next_to_a_shadow():
     assert np.mean(e_on) <= np.mean(e_off) + 1e-3 and np.max(e_on) <= np.max(e_off) + 1e-3
     e_off, e_on = (_terminator_errors("all", 40, 70, plateau_fit=f) for f in (False, True))
     np.testing.assert_array_equal(e_off, e_on)
+    # The light on the other side (Sx < 0): the mirrored rows give the mirrored columns.
+    for phase in (0.0, 3.5, 7.25):
+        img, _ = _terminator_rows(phase)
+        sil = np.ones(img.shape, bool)
+        sil[:, :8] = False
+        ra, ca, pa, _ = edge_pixels(img, silhouette=sil)
+        rb, cb, pb, _ = edge_pixels(img[:, ::-1].copy(), silhouette=sil[:, ::-1].copy())
+        oa, ob = np.lexsort((ca, ra)), np.lexsort(((img.shape[1] - 1) - cb, rb))
+        assert len(ra) == len(rb) > 50 and np.array_equal(pa[oa], -pb[ob])
+        np.testing.assert_allclose(ca[oa], (img.shape[1] - 1) - cb[ob], atol=1e-9)
 
 
 def _rim_signed_errors(run, key, rim_px=3.0):
