@@ -77,9 +77,9 @@ filters with the same compiled kernels — the two paths give the same segments)
    on the objects (0.618 → 0.631 within 3 px, 0.940 → 0.938 further in; 6.5 → 6.0 %; flat
    0.039 → 0.041 px), planes unchanged (0.999; flat 0.048 px); 1–5 ms more per frame. End
    to end (``irdepth reconstruct`` + ``evaluate_sequence``, 640×480; dense p90, gross line
-   pixels, identified fraction): walk 2 s 19.0 → 17.1 mm, 2.07 → 1.88 %, 0.920 → 0.914;
+   pixels, identified fraction): walk 2 s 19.0 → 17.1 mm, 2.07 → 1.88 %, 0.920 → 0.915;
    walk with Sx < 0 29.9 → 27.1 mm, 2.04 → 1.60 %, 0.877 → 0.876; objects 14.1 → 13.0 mm,
-   0.42 → 0.24 %, 0.970 → 0.966; walk 4 s 24.1 → 20.9 mm, 2.20 → 1.88 %; occlude 4 s 17.1 →
+   0.42 → 0.24 %, 0.970 → 0.965; walk 4 s 24.1 → 20.9 mm, 2.20 → 1.88 %; occlude 4 s 17.1 →
    15.1 mm, 2.16 → 1.85 %. (Snapping every found pixel within 1.5 px of a true edge onto it
    would give 16.9 mm on the 2 s walk when done within 3 px of the outline, 15.1 mm
    everywhere: the error left is as much inside as at the rim.)
