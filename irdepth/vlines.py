@@ -629,7 +629,9 @@ def _plateau_kernel(sm, dark, inside, rows, cols, pols, strength, use, reach, z,
                 u += s
             if m < 2:
                 break
-            # The bright level: a straight line through the plateau's samples.
+            # The bright level: a straight line through the plateau's samples, centred on their
+            # mean (not _line_fit's slope and intercept: the centred form gives a mirrored frame
+            # the mirrored columns exactly, tests/test_symmetry.py).
             mu = 0.0
             my = 0.0
             for q in range(m):
