@@ -82,9 +82,10 @@ class ReconstructConfig:
     (:func:`irdepth.densify.densify`'s ``max_reach_lines``); None: everywhere in the silhouette;
     "auto": 3 in causal mode, None offline. Live, whole regions wait for the H-line to cross
     them and the fill would give them another surface's depth. Measured (dense coverage / p90,
-    640×480, everywhere → 3 spacings): causal walk 2 s 0.984 / 190 mm → 0.913 / 55 mm, causal
-    walk with the light on the left 0.985 / 244 mm → 0.893 / 141 mm, causal objects 0.954 / 15.0
-    mm → 0.952 / 14.1 mm; offline walk 2 s 0.994 / 19.1 mm (unchanged), light on the left 0.991
+    640×480, everywhere → 3 spacings): causal walk 2 s 0.989 / 222 mm → 0.915 / 104 mm, causal
+    walk with the light on the left 0.979 / 228 mm → 0.888 / 112 mm, causal objects 0.954 / 13.0
+    mm → 0.953 / 13.0 mm (before the V-lines' plateau fit: walk 0.984 / 190 → 0.913 / 55 mm);
+    offline, measured before the plateau fit, walk 2 s 0.994 / 19.1 mm (unchanged), light on the left 0.991
     / 29.9 → 0.987 / 28.1 mm, run 0.989 / 54 → 0.971 / 32 mm, dance 0.968 / 251 → 0.846 / 119
     mm, occlude 4 s 0.983 / 15.1 → 0.970 / 13.1 mm, objects 0.9998 / 14.1 → 0.998 / 14.0 mm:
     offline, most captures would fall below the 0.98 coverage goal, hence "auto"."""
