@@ -40,3 +40,16 @@ def test_live_depth_only_near_the_lines(walk, tmp_path):
     assert auto["coverage"] < everywhere["coverage"]
     with pytest.raises(InputError, match="dense_reach_lines"):
         reconstruct(walk, OutputWriter(tmp_path / "bad"), config=ReconstructConfig(dense_reach_lines=0))
+
+
+def test_dense_reach_flag(walk, tmp_path, capsys):
+    from irdepth.cli import main as cli_main
+
+    for bad in ("abc", "0", "-2", "nan"):
+        assert cli_main(["reconstruct", str(walk.path), "-o", str(tmp_path / "x"), "--dense-reach", bad, "-q"]) == 2
+        assert f"--dense-reach: expected a positive number of line spacings, 'none' or 'auto', got '{bad}'" in capsys.readouterr().err
+    assert cli_main(["reconstruct", str(walk.path), "-o", str(tmp_path / "n"), "--dense-reach", "none",
+                     "--causal", "--frames", "0:6", "-q"]) == 0
+    import json
+    s = json.loads((tmp_path / "n" / "summary.json").read_text())
+    assert s["config"]["dense_reach_lines"] is None and s["causal"]
