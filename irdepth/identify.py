@@ -1403,19 +1403,23 @@ class Identifier:
         if self._last is not None and index <= self._last.index:
             raise InputError(f"Identifier.push: frame {index} after frame {self._last.index} "
                              f"(frames must come in increasing order)")
-        if not isinstance(hline, HLine):
-            raise InputError(f"frame {index}: hline must be an HLine, got {type(hline).__name__}")
-        if np.shape(hline.row_px) != (self.rig.ir_camera.width_px,):
-            raise InputError(f"frame {index}: HLine.row_px has shape {np.shape(hline.row_px)}, "
-                             f"expected ({self.rig.ir_camera.width_px},)")
-        if not isinstance(vlines, VLines):
-            raise InputError(f"frame {index}: vlines must be a VLines, got {type(vlines).__name__}")
-        _check_vlines(vlines, self.rig, f"frame {index}: vlines")
+        self._check_lines(hline, vlines, f"frame {index}")
         sil = np.asarray(silhouette)
         if sil.shape != self.rig.ir_camera.shape:
             raise InputError(f"frame {index}: silhouette has shape {sil.shape}, expected "
                              f"{self.rig.ir_camera.shape}")
         return sil.astype(bool)
+
+    def _check_lines(self, hline, vlines, what: str) -> None:
+        """One-line InputError, naming the frame (``what``), for features of the wrong kind or size."""
+        if not isinstance(hline, HLine):
+            raise InputError(f"{what}: hline must be an HLine, got {type(hline).__name__}")
+        if np.shape(hline.row_px) != (self.rig.ir_camera.width_px,):
+            raise InputError(f"{what}: HLine.row_px has shape {np.shape(hline.row_px)}, "
+                             f"expected ({self.rig.ir_camera.width_px},)")
+        if not isinstance(vlines, VLines):
+            raise InputError(f"{what}: vlines must be a VLines, got {type(vlines).__name__}")
+        _check_vlines(vlines, self.rig, f"{what}: vlines")
 
     # -- the stream ---------------------------------------------------------------------------
     def push(self, index: int, hline: HLine, vlines: VLines, silhouette: np.ndarray
@@ -1520,12 +1524,7 @@ class Identifier:
             The crossings learnt from.
         """
         H, W = self.rig.ir_camera.shape
-        if not isinstance(hline, HLine) or np.shape(hline.row_px) != (W,):
-            raise InputError(f"{what}: hline must be an HLine of {W} columns (the IR camera's "
-                             f"width), got {type(hline).__name__} {np.shape(getattr(hline, 'row_px', ()))}")
-        if not isinstance(vlines, VLines):
-            raise InputError(f"{what}: vlines must be a VLines, got {type(vlines).__name__}")
-        _check_vlines(vlines, self.rig, f"{what}: vlines")
+        self._check_lines(hline, vlines, what)
         if not (self.cfg.learn_background and self.cfg.intra) or self._n_pushed:
             return 0
         beta, _ = strip_beta(hline, self.rig, np.zeros((H, W), bool),

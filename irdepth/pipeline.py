@@ -326,7 +326,7 @@ def background_lines(bg_frames, *, height_px: float = HEIGHT_PX, hline_threshold
     if len(frames) < max(min_frames, 1):
         return []
     cands = [hline_candidates(f, height_px=height_px, threshold=hline_threshold) for f in frames]
-    whole = np.ones(frames[0].shape[:2], bool) if frames else None
+    whole = np.ones(frames[0].shape[:2], bool)
     out = []
     for k, frame in enumerate(frames):
         others = sorted((j for j in range(len(frames)) if j != k), key=lambda j: (abs(j - k), j))[:2]

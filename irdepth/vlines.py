@@ -711,7 +711,7 @@ def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, period_px, args, gaussia
     r = np.asarray(r, np.int64)
     c = np.asarray(c, np.float64)
     # Row-major order, as both callers give it already (else sorted here).
-    ordered = bool(np.all((r[1:] > r[:-1]) | ((r[1:] == r[:-1]) & (c[1:] >= c[:-1]))))
+    ordered = _is_row_major(r, c)
     o = slice(None) if ordered else np.lexsort((c, r))
     z, ns, smin, smax, kmin, move, rel, margin = args
     # The plateau's pixels lie at least ``margin`` inside the silhouette: its outline can lie
@@ -732,9 +732,14 @@ def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, period_px, args, gaussia
     return out, kp
 
 
+def _is_row_major(r, c) -> bool:
+    """Whether pixels (r, c) are sorted by row, then column."""
+    return bool(np.all((r[1:] > r[:-1]) | ((r[1:] == r[:-1]) & (c[1:] >= c[:-1]))))
+
+
 def _row_major(r, c, *rest):
     """The arrays sorted by row, then column (r, c); unchanged if they are already."""
-    if np.all((r[1:] > r[:-1]) | ((r[1:] == r[:-1]) & (c[1:] >= c[:-1]))):
+    if _is_row_major(r, c):
         return (r, c) + rest
     o = np.lexsort((c, r))
     return (r[o], c[o]) + tuple(a[o] for a in rest)

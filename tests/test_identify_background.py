@@ -88,7 +88,7 @@ def test_background_is_learnt_only_before_the_stream_and_only_with_the_laser_on(
 
 def test_bad_background_input_is_named(walk):
     rec, feats, bg = walk
-    with pytest.raises(InputError, match="background frame: hline must be an HLine of 320 columns"):
+    with pytest.raises(InputError, match=r"background frame: HLine.row_px has shape \(10,\), expected \(320,\)"):
         Identifier(rec.rig).learn_background(HLine(row_px=np.zeros(10)), bg[0][1])
     with pytest.raises(InputError, match=r"background\[0\] must be an \(HLine, VLines\) pair, got ndarray"):
         identify_sequence(rec.rig, feats, background=list(rec.background_ir()))
