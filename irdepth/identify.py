@@ -135,6 +135,19 @@ class IdentifyConfig:
     lag_frames: int | None = None
     """Frames held before a frame is final (offline); None: one sweep period,
     ceil(ir_fps / sweep_hz), or 15 if the rig gives no sweep rate. Ignored when causal."""
+    sweep_wait_frames: int | None = None
+    """Offline, at the start of a capture: while no sweep model fits yet and a frame of the
+    window has no measured β (the subject hides the reference strip), hold up to this many
+    frames more than ``lag`` before emitting, so that the model, once it fits, also predicts β
+    for the first frames (it needs about one and a half sweep periods of measured β). None: two
+    sweep periods, 2 ceil(ir_fps / sweep_hz); 0: never wait. Ignored when causal or without
+    ``sweep_prediction``; bounded, so memory stays bounded. Measured end to end (640×480,
+    ``irdepth reconstruct`` + ``evaluate_sequence``; 0 → default): the occlude capture
+    reconstructed from IR frame 18 on, the strip hidden until frame ~48, dense p90 250 → 21 mm,
+    identified 0.774 → 0.937, gross 10.5 → 2.3 % (from frame 24: 363 → 30 mm, 20.4 → 2.9 %);
+    the punch clip (strip hidden for frames 0–10) p90 269 → 247 mm, identified 0.831 → 0.894,
+    gross 9.3 → 10.7 % (its arm, one plane off from frame 17 on, now reaches the first frames
+    too); the walk, objects and walk with the light on the left unchanged (β at the start)."""
     solve_every: int = 1
     """Offline: re-solve the window (and emit the frames that left it) only every this many
     pushes, so that the window passes cost 1/solve_every of a per-push solve; every emitted
@@ -476,6 +489,10 @@ class IdentifyConfig:
         if self.lag_frames is not None and (isinstance(self.lag_frames, bool) or not isinstance(self.lag_frames, numbers.Integral)
                                            or self.lag_frames < 0):
             fail("lag_frames", "expected an integer >= 0 or None")
+        for name in ("motion_causal_warmup", "sweep_wait_frames"):
+            w = getattr(self, name)
+            if w is not None and (isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 0):
+                fail(name, "expected a whole number of frames or None")
         w = self.motion_causal_warmup
         if w is not None and (isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 0):
             fail("motion_causal_warmup", "expected a whole number of frames or None")
@@ -1320,7 +1337,13 @@ class Identifier:
             self.lag = sweep_frames
         self.motion_warmup = (sweep_frames if config.motion_causal_warmup is None
                               else int(config.motion_causal_warmup))
+        if config.causal or not config.sweep_prediction:
+            self.sweep_wait = 0
+        else:
+            self.sweep_wait = (2 * sweep_frames if config.sweep_wait_frames is None
+                               else int(config.sweep_wait_frames))
         self._n_pushed = 0
+        self._n_emitted = 0
         self.window: deque[_Frame] = deque()
         self._last: _Frame | None = None
         self._anchor_alpha: np.ndarray | None = None   # final α of the last emitted frame
@@ -1484,11 +1507,23 @@ class Identifier:
         every = 1 if cfg.causal else int(cfg.solve_every)
         if len(self.window) < self.lag + every:
             return []
+        if len(self.window) < self.lag + every + self.sweep_wait and self._waiting_for_sweep():
+            return []
         self._solve()
         out = []
         while len(self.window) > self.lag:
             out.append(self._finalize(self.window.popleft()))
+        self._n_emitted += len(out)
         return out
+
+    def _waiting_for_sweep(self) -> bool:
+        """At the capture's start (fewer than ``sweep_wait`` frames emitted), no sweep model
+        yet, and the oldest frame has no β though it shows the H-line."""
+        if (self.sweep is None or self.sweep.model is not None or not self.window
+                or self._n_emitted >= self.sweep_wait):
+            return False
+        g = self.window[0]
+        return not np.isfinite(g.beta) and bool(np.isfinite(g.hline.row_px).any())
 
     def flush(self) -> list[FrameLines]:
         """Finish the stream: solve what is left and return the remaining frames."""

@@ -189,6 +189,44 @@ def test_sweep_prediction_when_the_strip_is_hidden(objects, features):
     assert n_pred >= 4
 
 
+def test_offline_waits_for_the_sweep_when_the_strip_is_hidden_from_the_start(objects, features):
+    """Hide the strip for frames 0–5, the capture's start: offline, the identifier holds the
+    first frames until the sweep fits (``sweep_wait_frames``), and β is predicted for them too,
+    within half a row; their lines are identified as the other frames' are. Without the wait
+    (0) they leave the window before any model fits, with no β. Live mode never waits.
+    Measured (frames 0–5, degraded oracle features): identified 0.922 → 0.990, gross 0 → 0."""
+    c0, c1 = objects.rig.reference_strip.columns_px
+    hidden = range(0, 6)
+    feats = []
+    for i, hl, vl, sil in features:
+        if i in hidden:
+            sil = sil.copy()
+            sil[:, c0:c1 + 1] = True
+        feats.append((i, hl, vl, sil))
+    truth = objects.gt_hplane()
+    fy = objects.rig.ir_camera.fy_px
+    res = identify_sequence(objects.rig, feats, IdentifyConfig())
+    nowait = identify_sequence(objects.rig, feats, IdentifyConfig(sweep_wait_frames=0))
+    n_pred = 0
+    for fl, fn in zip(res[:6], nowait[:6]):
+        if np.isfinite(fl.hline.row_px).any():   # the band is on the image
+            assert fl.beta_predicted
+            assert abs(fl.beta - truth[fl.index]) * fy < BETA_PX
+            n_pred += 1
+        assert not np.isfinite(fn.beta)
+    assert n_pred >= 4
+    m_wait = _line_metrics(objects, res[:6])
+    m_no = _line_metrics(objects, nowait[:6])
+    assert m_wait["identified_fraction"] >= GOAL_IDENT_OFFLINE
+    assert m_wait["gross_fraction"] <= GOAL_GROSS
+    assert m_wait["identified_fraction"] > m_no["identified_fraction"] + 0.02
+    ident = Identifier(objects.rig, IdentifyConfig(causal=True))
+    assert ident.sweep_wait == 0
+    for name, v in (("sweep_wait_frames", -1), ("sweep_wait_frames", 2.5)):
+        with pytest.raises(InputError, match=name):
+            IdentifyConfig(**{name: v})
+
+
 # ----------------------------------------------------------------------------------------------
 # Identification and depth
 # ----------------------------------------------------------------------------------------------
@@ -295,7 +333,8 @@ def test_light_on_the_left_and_strip_on_the_right(mirrored):
 
 def test_streaming_emits_every_frame_once_in_order_with_bounded_window(objects, features):
     lag = 6
-    ident = Identifier(objects.rig, IdentifyConfig(lag_frames=lag, solve_every=1))
+    ident = Identifier(objects.rig, IdentifyConfig(lag_frames=lag, solve_every=1,
+                                                   sweep_wait_frames=0))
     out = []
     for k, f in enumerate(features):
         got = ident.push(*f)
@@ -306,7 +345,8 @@ def test_streaming_emits_every_frame_once_in_order_with_bounded_window(objects, 
     assert [fl.index for fl in out] == list(range(len(features)))
     # Solving every 4th push: frames leave in batches of 4, each with ≥ lag later frames seen.
     every = 4
-    batched = Identifier(objects.rig, IdentifyConfig(lag_frames=lag, solve_every=every))
+    batched = Identifier(objects.rig, IdentifyConfig(lag_frames=lag, solve_every=every,
+                                                     sweep_wait_frames=0))
     out = []
     for k, f in enumerate(features):
         got = batched.push(*f)
@@ -316,6 +356,19 @@ def test_streaming_emits_every_frame_once_in_order_with_bounded_window(objects, 
         out.extend(got)
     out.extend(batched.flush())
     assert [fl.index for fl in out] == list(range(len(features)))
+    # Waiting for the sweep at the start (a frame without β first): at most sweep_wait more.
+    wait = 5
+    waiting = Identifier(objects.rig, IdentifyConfig(lag_frames=lag, sweep_wait_frames=wait))
+    out, sizes = [], []
+    for k, f in enumerate(features):
+        got = waiting.push(*f)
+        sizes.append(len(waiting.window))
+        assert len(waiting.window) <= lag + wait
+        assert all(fl.index <= k - lag for fl in got)
+        out.extend(got)
+    out.extend(waiting.flush())
+    assert [fl.index for fl in out] == list(range(len(features)))
+    assert max(sizes) == lag + wait       # this capture's first frames do wait (measured: 11)
     causal = Identifier(objects.rig, IdentifyConfig(causal=True))
     for f in features:
         got = causal.push(*f)
