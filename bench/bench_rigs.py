@@ -218,6 +218,7 @@ VARIANTS: dict[str, Variant] = {
     "sx_neg": Variant(simulate=("--sx", "-0.45")),
     "strip_right": Variant(simulate=("--strip-columns", "600:632")),
     "sawtooth": Variant(simulate=("--waveform", "sawtooth")),
+    "sine": Variant(simulate=("--waveform", "sine")),        # a resonant mirror's sweep
     "sweep_1.5": Variant(simulate=("--sweep-hz", "1.5")),
     "sweep_3.0": Variant(simulate=("--sweep-hz", "3.0")),
     "sweep_1.5_nohz": Variant(simulate=("--sweep-hz", "1.5"), drop_rig_keys=("laser.sweep_hz",)),
@@ -240,6 +241,7 @@ VARIANTS: dict[str, Variant] = {
     "walk_default": Variant(scene="walk"),
     "walk_sx_neg": Variant(scene="walk", simulate=("--sx", "-0.45")),
     "walk_combo": Variant(scene="walk", simulate=_COMBO),
+    "walk_sine": Variant(scene="walk", simulate=("--waveform", "sine")),
     # other motion-capture clips: faster limbs, the body sideways faster (run), in depth (punch)
     **{f"walk_{m}": Variant(scene="walk", simulate=("--motion", m)) for m in ("run", "punch", "dance_a", "spin")},
     # rigs and stores of other simulators and rigs (RECORDING.md allows them all)

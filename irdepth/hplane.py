@@ -9,7 +9,8 @@ IR-camera coordinates it is ``y − My = β·z`` (METHOD.md, "H-plane"); one num
   other — and their median is β.
 * :class:`SweepModel` / :func:`fit_sweep` / :class:`SweepTracker` go beyond the paper: the mirror
   turns at a steady rate, so β(t) is periodic. Its period and waveform (a piecewise-linear cycle:
-  a triangle, a sawtooth, or anything between) are fitted to the frames where the strip is seen,
+  a triangle, a sawtooth, or anything between; or a sinusoid, a resonant mirror's) are fitted to
+  the frames where the strip is seen,
   and β is predicted when the subject hides the strip. Samples exist only while the line is in
   view (censored sweeps), which the piecewise-linear model bridges by extrapolating its flanks.
 * :func:`hline_depth_m`: the depth of every H-line pixel, z = My / (vy/vz − β).
@@ -230,8 +231,9 @@ class SweepModel:
 
     g rises linearly from 0 to 1 over the first ``rise`` of the cycle and falls back over the
     rest: ``rise`` = 0.5 is a symmetric triangle, 1 a sawtooth that rises and jumps back, 0 one
-    that falls. With ``angular`` the linear law holds for the mirror's tilt angle arctan β
-    instead of β itself (a mirror turning at a constant rate).
+    that falls. With ``shape`` "sine", g(c) = (1 − cos 2πc) / 2 instead (a resonant mirror;
+    ``rise`` is then 0.5 and unused). With ``angular`` the law holds for the mirror's tilt angle
+    arctan β instead of β itself (a mirror turning at a constant rate).
     """
 
     period_frames: float
@@ -250,10 +252,14 @@ class SweepModel:
     """Robust RMS residual of the fit, in image rows (Δβ·fy)."""
     n_samples: int = 0
     """Number of samples fitted."""
+    shape: str = "linear"
+    """``"linear"`` (the piecewise-linear cycle of ``rise``) or ``"sine"``."""
 
     @property
     def waveform(self) -> str:
-        """``"triangle"``, ``"sawtooth"`` or ``"asymmetric"`` (a name for reports)."""
+        """``"triangle"``, ``"sawtooth"``, ``"asymmetric"`` or ``"sine"`` (a name for reports)."""
+        if self.shape == "sine":
+            return "sine"
         if min(self.rise, 1 - self.rise) < 0.05:
             return "sawtooth"
         if abs(self.rise - 0.5) < 0.05:
@@ -264,7 +270,8 @@ class SweepModel:
         """β at IR frame times (fractional frames allowed)."""
         t = np.asarray(frame, np.float64)
         c = np.mod(t / self.period_frames + self.phase, 1.0)
-        v = self.lo + (self.hi - self.lo) * _cycle_shape(c, self.rise)
+        g = 0.5 - 0.5 * np.cos(2.0 * np.pi * c) if self.shape == "sine" else _cycle_shape(c, self.rise)
+        v = self.lo + (self.hi - self.lo) * g
         return np.tan(v) if self.angular else v
 
 
@@ -518,8 +525,8 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
               max_period_frames: float | None = None, min_cycles: float = 1.5,
               min_samples: int = 10, max_rms_px: float = 1.0, n_candidates: int = 3,
               angular: bool | None = None, init: SweepModel | None = None,
-              max_phase_gap: float = 0.35, max_steps: int = 100, freq_starts: int = 2
-              ) -> SweepModel | None:
+              max_phase_gap: float = 0.35, max_steps: int = 100, freq_starts: int = 2,
+              sine: bool = True) -> SweepModel | None:
     """Fit a steady sweep to measured β.
 
     Parameters
@@ -560,6 +567,10 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
         side, spaced so that the ends of the span move by a quarter cycle (the robust cost has
         local minima where a sample sits on the wrong side of a corner of the cycle); the best
         fit is kept. 0: the candidates only.
+    sine : bool
+        Where no piecewise-linear cycle fits within a third of ``max_rms_px``, also fit a
+        sinusoid (a resonant mirror's sweep) at the same period candidates, and keep it if it
+        fits better (default True).
 
     Returns
     -------
@@ -667,8 +678,80 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
         return SweepModel(period_frames=float(1.0 / x[0]), phase=float(np.mod(ph, 1.0)),
                           rise=rise, lo=lo_, hi=hi_, angular=ang, rms_px=cost, n_samples=int(len(t)))
 
+    def sine_lin(y, scale, f):
+        """(m, A, B) at each frequency of ``f`` (array) by iteratively reweighted least squares
+        with the soft-L1 loss of ``refine`` (f_scale half a row), and that loss."""
+        f = np.atleast_1d(np.asarray(f, np.float64))
+        w = 2.0 * np.pi * f[:, None] * t[None, :]
+        M = np.stack([np.broadcast_to(scale, w.shape), np.cos(w) * scale, np.sin(w) * scale],
+                     axis=2)                                            # (G, N, 3)
+        ys = y * scale
+        wt = np.ones(w.shape)
+        Mt = M.transpose(0, 2, 1)                                       # (G, 3, N)
+        for _ in range(5):
+            Mw = Mt * wt[:, None, :]
+            coef = np.linalg.solve(Mw @ M + 1e-12 * np.eye(3), (Mw @ ys)[..., None])
+            r = (ys[None, :] - (M @ coef)[..., 0]) / 0.5
+            wt = 1.0 / np.sqrt(1.0 + r * r)
+        coef = coef[..., 0]
+        return coef, np.sum(2.0 * (np.sqrt(1.0 + r * r) - 1.0), axis=1)
+
+    def sine_fit(y, scale, f0, rel):
+        """Robust fit of y = m + A cos 2πft + B sin 2πft with f within ``rel`` of f0: a grid
+        over f, then golden-section search (the rest is linear given f); the cost of
+        ``refine``. Returns ((f, m, A, B), cost)."""
+        grid = f0 * (1.0 + np.linspace(-rel, rel, 1 + 2 * int(math.ceil(rel * span * 8.0))))
+        grid = grid[(grid >= lb[0]) & (grid <= ub[0])]
+        if not len(grid):
+            return np.array([f0, 0.0, 0.0, 0.0]), np.inf
+        k = int(np.argmin(sine_lin(y, scale, grid)[1]))
+        a_, b_ = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+        g = 0.5 * (math.sqrt(5.0) - 1.0)
+        c_, d_ = b_ - g * (b_ - a_), a_ + g * (b_ - a_)
+        fc, fd = sine_lin(y, scale, c_)[1][0], sine_lin(y, scale, d_)[1][0]
+        for _ in range(25):
+            if fc < fd:
+                b_, d_, fd = d_, c_, fc
+                c_ = b_ - g * (b_ - a_)
+                fc = sine_lin(y, scale, c_)[1][0]
+            else:
+                a_, c_, fc = c_, d_, fd
+                d_ = a_ + g * (b_ - a_)
+                fd = sine_lin(y, scale, d_)[1][0]
+        f = 0.5 * (a_ + b_)
+        coef = sine_lin(y, scale, f)[0][0]
+        x = np.array([f, coef[0], coef[1], coef[2]])
+        wv = 2.0 * np.pi * f * t
+        r = (y - (coef[0] + coef[1] * np.cos(wv) + coef[2] * np.sin(wv))) * scale
+        sig = _robust_sigma(r)
+        inl = np.abs(r) <= max(3.0 * sig, 0.5)
+        cost = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else np.inf
+        if inl.mean() < 0.8:
+            cost = np.inf
+        return x, cost
+
+    def sine_x(x):
+        """A sine fit (f, m, A, B) in the model's convention, as (f, phase, lo, hi)."""
+        R = float(np.hypot(x[2], x[3]))
+        psi = float(np.arctan2(x[3], x[2]))
+        return float(x[0]), float(np.mod(0.5 - psi / (2.0 * np.pi), 1.0)), float(x[1]) - R, float(x[1]) + R
+
+    def sine_model(x, cost, ang):
+        f, ph, lo_, hi_ = sine_x(x)
+        return SweepModel(period_frames=1.0 / f, phase=ph, rise=0.5, lo=lo_, hi=hi_, angular=ang,
+                          rms_px=cost, n_samples=int(len(t)), shape="sine")
+
+    def sine_covered(x) -> bool:
+        return covered(np.array([x[0], sine_x(x)[1]]))
+
     # Warm start: refine the previous model.
-    if init is not None and f_lo * 0.9 <= 1.0 / init.period_frames <= f_hi * 1.1:
+    if (init is not None and init.shape == "sine"
+            and f_lo * 0.9 <= 1.0 / init.period_frames <= f_hi * 1.1):
+        y, scale = space(init.angular)
+        x, cost = sine_fit(y, scale, 1.0 / init.period_frames, 0.01)
+        if cost <= max_rms_px and 1.0 / x[0] <= p_max * 1.05 and sine_covered(x):
+            return sine_model(x, cost, init.angular)
+    elif init is not None and f_lo * 0.9 <= 1.0 / init.period_frames <= f_hi * 1.1:
         y, scale = space(init.angular)
         x0 = np.array([1.0 / init.period_frames, init.phase, init.rise, init.lo, init.hi])
         x, cost = refine(y, scale, x0, any(abs(init.rise - r) < 1e-9 for r in physical))
@@ -706,6 +789,16 @@ def fit_sweep(frames: np.ndarray, betas: np.ndarray, *, fy_px: float,
             if cost < best_cost and 1.0 / x[0] <= p_max * 1.05 and covered(x):
                 best_cost = cost
                 best = model(x, cost, ang)
+    if sine and not best_cost <= max_rms_px / 3.0:
+        # No piecewise-linear cycle fits closely: a sinusoid (a resonant mirror), at the same
+        # period candidates, in β and in arctan β.
+        for ang in ((False, True) if angular is None else (bool(angular),)):
+            y, scale = space(ang)
+            for f0 in cands:
+                x, cost = sine_fit(y, scale, f0, 0.1)
+                if cost < best_cost and 1.0 / x[0] <= p_max * 1.05 and sine_covered(x):
+                    best_cost = cost
+                    best = sine_model(x, cost, ang)
     if best is None or not best_cost <= max_rms_px:
         return None
     return best

@@ -53,7 +53,7 @@ def _jump_frames(beta: np.ndarray) -> np.ndarray:
     return near
 
 
-@pytest.mark.parametrize("waveform", ["triangle", "sawtooth"])
+@pytest.mark.parametrize("waveform", ["triangle", "sawtooth", "sine"])
 def test_tracker_predictions_against_the_true_sweep(waveform):
     """Streaming over 8 s (two hidden spans, outliers): from the first model on, the causal
     prediction of every frame with the line in view is within half a row of the truth
@@ -78,11 +78,36 @@ def test_tracker_predictions_against_the_true_sweep(waveform):
     assert np.isfinite(err).all()
     assert err.max() < MAX_ERR_PX
     assert np.median(err) < MEDIAN_ERR_PX
-    assert rejected >= 3
+    # Every gross outlier after the first model is caught by the check.
+    gross = np.isfinite(meas) & (np.abs(meas - beta) * fy > 2 * CHECK_PX) & (t > first)
+    assert gross.sum() >= 2
+    assert rejected >= gross.sum()
     m = tr.model
     assert abs(m.period_frames - FPS / TRUE_HZ) < PERIOD_FRAMES
     assert m.waveform == waveform
     assert m.rms_px < 0.2
+
+
+def test_fit_recovers_a_sine_sweep():
+    """A resonant mirror's sinusoidal sweep (seen only between β −0.28 and 0.55 of its −0.33 to
+    0.65): the fit is a sine with the true period, its unseen extremes within half a row, and
+    every prediction within half a row; no piecewise-linear cycle fits it (refused without the
+    sine)."""
+    rig, fy, t, beta, seen, meas = _samples("sine", 240, seed=12)
+    ok = np.isfinite(meas)
+    m = fit_sweep(t[ok], meas[ok], fy_px=fy, nominal_period_frames=FPS / 2.0)
+    assert m is not None and m.waveform == "sine"
+    assert abs(m.period_frames - FPS / TRUE_HZ) < PERIOD_FRAMES
+    assert abs(m.lo - -0.33) * fy < MAX_ERR_PX
+    assert abs(m.hi - 0.65) * fy < MAX_ERR_PX
+    err = np.abs(m.beta(t) - beta)[seen] * fy
+    assert err.max() < MAX_ERR_PX
+    assert fit_sweep(t[ok], meas[ok], fy_px=fy, nominal_period_frames=FPS / 2.0,
+                     sine=False) is None
+    # The warm start keeps it.
+    warm = fit_sweep(t[ok], meas[ok], fy_px=fy, nominal_period_frames=FPS / 2.0, init=m)
+    assert warm is not None and warm.waveform == "sine"
+    assert np.max(np.abs(warm.beta(t) - m.beta(t))) * fy < 0.01
 
 
 @pytest.mark.parametrize("waveform", ["triangle", "sawtooth"])

@@ -228,8 +228,13 @@ def test_sweep_waveforms():
     assert tri.beta(0.25) == pytest.approx(0.6)
     saw = Sweep(-0.3, 0.6, sweep_hz=2.0, waveform="sawtooth")
     assert saw.beta(0.2499) == pytest.approx(0.6 * 0.4998 - 0.3 * (1 - 0.4998), abs=1e-3)
+    sine = Sweep(-0.3, 0.6, sweep_hz=2.0, waveform="sine")
+    assert sine.beta(0.0) == pytest.approx(-0.3)
+    assert sine.beta(0.25) == pytest.approx(0.6)
+    assert sine.beta(0.0625) == pytest.approx(-0.3 + 0.9 * 0.5 * (1 - np.cos(np.pi / 4)))
+    assert sine.speed_per_s == pytest.approx(tri.speed_per_s)     # the mean |dβ/dt|
     with pytest.raises(ValueError, match="waveform"):
-        Sweep(0, 1, waveform="sine")
+        Sweep(0, 1, waveform="square")
 
 
 def test_cli_rejects_bad_arguments(tmp_path, capsys):

@@ -28,7 +28,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--strip-depth", type=float, default=None, help="reference strip depth in metres (fronto-parallel)")
     p.add_argument("--vis-offset", type=int, default=None, help="timing.vis_offset")
     p.add_argument("--vis-translation", default=None, help="IR→VIS translation tx,ty,tz in metres")
-    p.add_argument("--waveform", default="triangle", choices=["triangle", "sawtooth"], help="laser sweep waveform")
+    p.add_argument("--waveform", default="triangle", choices=["triangle", "sawtooth", "sine"], help="laser sweep waveform")
     p.add_argument("--sweep-hz", type=float, default=2.13, help="laser sweep cycles per second (default 2.13: about 2 Hz, free-running)")
     p.add_argument("--noise", type=float, default=1.0, help="scale of shot and read noise (0 = none)")
     p.add_argument("--stripe-period", type=float, default=16.0, help="stripe period in IR pixels")

@@ -119,12 +119,17 @@ def _transmission_kernel(alpha, z, D, bulb, P, w, a0, dark):
     return out
 
 
+WAVEFORMS = ("triangle", "sawtooth", "sine")
+"""The sweep waveforms the simulator renders."""
+
+
 @dataclass(frozen=True)
 class Sweep:
     """The laser plane's tilt β(t) for a mirror turning at a steady rate.
 
     ``waveform`` is ``"triangle"`` (up and down, as an oscillating mirror or a mirror read on both
-    flanks gives) or ``"sawtooth"`` (a polygon mirror: one direction, then a jump back).
+    flanks gives), ``"sawtooth"`` (a polygon mirror: one direction, then a jump back) or
+    ``"sine"`` (a resonant galvanometer mirror: β − β_min ∝ 1 − cos 2πc, slow at the ends).
     """
 
     beta_min: float
@@ -138,8 +143,9 @@ class Sweep:
     """Phase of the cycle at t = 0, in cycles (0..1)."""
 
     def __post_init__(self) -> None:
-        if self.waveform not in ("triangle", "sawtooth"):
-            raise ValueError(f"sweep waveform must be 'triangle' or 'sawtooth', got {self.waveform!r}")
+        if self.waveform not in WAVEFORMS:
+            raise ValueError(f"sweep waveform must be one of {', '.join(WAVEFORMS)}, "
+                             f"got {self.waveform!r}")
         if not self.beta_max > self.beta_min:
             raise ValueError("sweep beta_max must exceed beta_min")
         if not self.sweep_hz > 0:
@@ -150,14 +156,16 @@ class Sweep:
         c = np.mod(np.asarray(t_s, dtype=np.float64) * self.sweep_hz + self.phase, 1.0)
         if self.waveform == "triangle":
             f = 1.0 - np.abs(2.0 * c - 1.0)  # 0 → 1 → 0 over a cycle
+        elif self.waveform == "sine":
+            f = 0.5 - 0.5 * np.cos(2.0 * np.pi * c)
         else:
             f = c
         return self.beta_min + (self.beta_max - self.beta_min) * f
 
     @property
     def speed_per_s(self) -> float:
-        """|dβ/dt| on the sweep's linear parts."""
-        k = 2.0 if self.waveform == "triangle" else 1.0
+        """|dβ/dt| on the sweep's linear parts (the sine's mean over a cycle)."""
+        k = 1.0 if self.waveform == "sawtooth" else 2.0
         return k * (self.beta_max - self.beta_min) * self.sweep_hz
 
 

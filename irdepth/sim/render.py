@@ -56,7 +56,7 @@ class SimParams:
     not a divisor of the frame rate, so the laser lands on different rows from cycle to cycle
     (at exactly 2 Hz and 30 fps it would cross the same 15 rows forever)."""
     waveform: str = "triangle"
-    """``triangle`` or ``sawtooth``."""
+    """``triangle``, ``sawtooth`` or ``sine`` (:class:`irdepth.sim.lights.Sweep`)."""
     sweep_phase: float = 0.13
     """Phase of the sweep at t = 0, in cycles."""
     beta_range: tuple[float, float] | None = None
