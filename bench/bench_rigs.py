@@ -225,6 +225,9 @@ VARIANTS: dict[str, Variant] = {
     "sweep_3.0_nohz": Variant(simulate=("--sweep-hz", "3.0"), drop_rig_keys=("laser.sweep_hz",)),
     "period_12": Variant(simulate=("--stripe-period", "12")),
     "period_24": Variant(simulate=("--stripe-period", "24")),
+    "duty_0.35": Variant(simulate=("--stripe-duty", "0.35")),    # narrower bright stripes
+    "duty_0.65": Variant(simulate=("--stripe-duty", "0.65")),
+    "walk_duty_0.35": Variant(scene="walk", simulate=("--stripe-duty", "0.35")),
     "laser_5": Variant(simulate=("--laser-height", "5")),
     "laser_5_told": Variant(simulate=("--laser-height", "5"), reconstruct=("--laser-height", "5")),
     "laser_11": Variant(simulate=("--laser-height", "11")),

@@ -299,7 +299,9 @@ class IdentifyConfig:
     count_parallel: float = 0.2
     """Rule (b): standard deviation of the column gap to the neighbour, fraction of the spacing."""
     count_spacing_tol: float = 0.35
-    """Rule (b): relative difference between the line's gap and the neighbours' gap."""
+    """Rule (b): relative difference between the line's gap and the neighbours' gap, after
+    scaling by the ratio of the two stripes' steps (one gap is a bright stripe, the other a dark
+    one: on a screen whose bright stripes are narrower than its dark ones the gaps alternate)."""
     count_continuity: float = 0.5
     """The line's depth with the implied α must lie within this fraction of one plane step's
     depth change from the neighbour's depth."""
@@ -737,10 +739,15 @@ class PlaneCatalogue:
         self._trusted: dict[int, np.ndarray] = {1: np.zeros(0), -1: np.zeros(0)}
 
     # -- learning ---------------------------------------------------------------------------
-    def add(self, alpha: np.ndarray, polarity: np.ndarray, step: float) -> None:
-        """Add crossing α (K,) of polarities (K,); ``step`` is the current plane step."""
+    def add(self, alpha: np.ndarray, polarity: np.ndarray, step: float,
+            period: float | None = None) -> None:
+        """Add crossing α (K,) of polarities (K,); ``step`` is the current plane step (the
+        smaller of the two polarities'), ``period`` the current guess of the stripe period in α
+        (default 2 ``step``: bright and dark stripes equally wide)."""
         if not (np.isfinite(step) and step > 0):
             return
+        if period is None or not (np.isfinite(period) and period > 0):
+            period = 2.0 * step
         tol = self.join * step
         for a, p in zip(np.asarray(alpha, float), np.asarray(polarity, int)):
             if not np.isfinite(a):
@@ -757,7 +764,7 @@ class PlaneCatalogue:
                 best.add(float(a))
         for p in (1, -1):
             self._tidy(p, tol)
-            self.lattice[p] = self._fit_lattice(p, step) if self.use_lattice else None
+            self.lattice[p] = self._fit_lattice(p, step, period) if self.use_lattice else None
             self._trusted[p] = self._trusted_of(p)
 
     def _tidy(self, p: int, tol: float) -> None:
@@ -778,14 +785,13 @@ class PlaneCatalogue:
             merged = sorted(merged[:self.max_planes], key=lambda pl: pl.centre)
         self.planes[p] = merged
 
-    def _fit_lattice(self, p: int, step: float) -> _Lattice | None:
+    def _fit_lattice(self, p: int, step: float, period: float) -> _Lattice | None:
         # Planes crossed at least twice (a single crossing may be an outline's).
         pls = [pl for pl in self.planes[p] if pl.count >= 2]
         if len(pls) < 4:
             return None
         c = np.array([pl.centre for pl in pls])
         w = np.sqrt(np.minimum([pl.count for pl in pls], 50.0))
-        period = 2.0 * step
         d = np.diff(c)
         near = d[(d > 0.6 * period) & (d < 1.4 * period)]
         if len(near) >= 2:
@@ -1378,6 +1384,17 @@ class Identifier:
         self._spacing_cache = (key, out)
         return out
 
+    def period_guess(self) -> float:
+        """A rough stripe period in α: the sum of the two polarities' steps (a bright and a dark
+        stripe, whatever their widths), else the same-polarity line spacing in ray units."""
+        st = self.steps()
+        if st is not None:
+            return float(st[1] + st[-1])
+        if self._pair_steps[1] and self._pair_steps[-1]:
+            return float(np.median(self._pair_steps[1]) + np.median(self._pair_steps[-1]))
+        v = [s for s in self._spacings_vx if np.isfinite(s)]
+        return float(np.median(v)) if v else float("nan")
+
     def step_guess(self) -> float:
         """A rough α step for tolerances: the learnt one, or half the line spacing in ray units
         vx/vz (exact on surfaces facing the camera; the spacing in pixels over fx would be off by
@@ -1601,7 +1618,7 @@ class Identifier:
             adj = gap_ok & (f.l_label[o][1:] == f.l_label[o][:-1]) & (f.l_pol[o][1:] != f.l_pol[o][:-1])
             self._learn_steps(alpha[o][:-1][adj], alpha[o][1:][adj], f.l_pol[o][:-1][adj])
         if self.catalogue is not None and len(good):
-            self.catalogue.add(alpha[good], f.l_pol[good], self.step_guess())
+            self.catalogue.add(alpha[good], f.l_pol[good], self.step_guess(), self.period_guess())
             self._learnt += 1
 
     # -- solving the window -----------------------------------------------------------------
@@ -2270,7 +2287,10 @@ class Identifier:
                 good &= (ln_ratio >= cfg.count_length_ratio) & (ln_ratio <= 1.0 / cfg.count_length_ratio)
                 if np.isfinite(spacing):
                     good &= pr["gap_sd"][my] <= cfg.count_parallel * spacing
-                good &= np.abs(pr["gap"][my] / np.maximum(pr["gap"][ppi], 1e-6) - 1.0) <= cfg.count_spacing_tol
+                # The two gaps are a bright and a dark stripe: their widths are in the ratio of
+                # the two steps (1 where bright and dark stripes are equally wide).
+                ratio = s_of[N] / s_of[NNc] if sign > 0 else s_of / s_of[N]
+                good &= np.abs(pr["gap"][my] / np.maximum(pr["gap"][ppi], 1e-6) / ratio - 1.0) <= cfg.count_spacing_tol
                 cand = np.where(good & ~np.isfinite(cand), imp, cand)
                 refused |= ok & ~good
             # Depth continuity with the neighbour(s) used.
@@ -2818,7 +2838,8 @@ def _count_kernel(alpha, method, hops, pol, l_n, left, right, lp, rp, gap, gap_s
                 good = good and (ln_ratio >= length_ratio) and (ln_ratio <= 1.0 / length_ratio)
                 if np.isfinite(spacing):
                     good = good and gap_sd[my] <= parallel * spacing
-                good = good and np.abs(gap[my] / max(gap[ppi], 1e-6) - 1.0) <= spacing_tol
+                ratio = s_of[N] / s_of[NN] if okA else s_of[i] / s_of[N]
+                good = good and np.abs(gap[my] / max(gap[ppi], 1e-6) / ratio - 1.0) <= spacing_tol
                 if good:
                     c = imp
                 else:

@@ -306,6 +306,65 @@ def test_catalogue_learns_the_planes_from_noisy_crossings():
     assert abs(nxt[0] - planes[-1][5]) < 0.04 * step       # to the right: the next lower α
 
 
+@pytest.mark.parametrize("duty", [0.35, 0.65])
+def test_catalogue_with_bright_and_dark_stripes_of_unequal_width(duty):
+    """A screen whose bright stripes are narrower (or wider) than its dark ones: the planes of
+    the two polarities are a period apart each, but a bright and a dark step of duty·P and
+    (1 − duty)·P. Given the period guess (the sum of the two steps), both lattices have the true
+    period and every plane within 0.05 of the smaller step; from twice the smaller step alone
+    (the guess for equal stripes) no lattice forms where some planes were never crossed (every
+    third here, as on a subject that shows a few stripes at a time)."""
+    from irdepth.identify import PlaneCatalogue
+
+    period = 0.0276 * 2
+    k = np.arange(-8, 9)
+    planes = {1: 0.01 + period * k, -1: 0.01 + period * k - duty * period}
+    step = min(duty, 1 - duty) * period
+    crossed = np.array([2, 3, 5, 6, 8, 9, 11, 12, 14])
+    rng = np.random.default_rng(3)
+
+    def learn(guess):
+        cat = PlaneCatalogue()
+        for _ in range(12):
+            alpha, pol = [], []
+            for p in (1, -1):
+                idx = rng.choice(crossed, 6)
+                alpha.append(planes[p][idx] + rng.normal(0.0, 0.1 * step, 6))
+                pol.append(np.full(6, p))
+            cat.add(np.concatenate(alpha), np.concatenate(pol), step, guess)
+        return cat
+
+    cat = learn(period)
+    for p in (1, -1):
+        lat = cat.lattice[p]
+        assert lat is not None and abs(-lat.coef[1] / period - 1.0) < 0.005
+        got = cat.trusted(p)
+        err = np.array([np.min(np.abs(got - a)) for a in planes[p][2:15]])
+        assert err.max() < 0.05 * step                     # the planes never crossed too
+    st = cat.steps()
+    assert abs(st[1] + st[-1] - period) < 0.02 * step
+    old = learn(None)
+    assert old.lattice[1] is None and old.lattice[-1] is None
+
+
+def test_counting_extrapolates_across_stripes_of_unequal_width(tmp_path):
+    """Line counting's rule (b) compares the line's gap with its neighbours' gap scaled by the
+    ratio of the bright and the dark step: on a capture whose bright stripes are 0.35 of the
+    period (degraded oracle features, 320×240) the identification keeps its gross fraction at 0
+    and identifies at least 0.93 (measured 0.944; 0.895 with the gaps compared unscaled and the
+    catalogue's period guessed as twice the smaller step, as for equal stripes)."""
+    from irdepth.sim.render import SimParams
+
+    path = tmp_path / "duty"
+    simulate(path, scene="objects", n_frames=N_FRAMES, rig=default_rig(W, H), seed=3,
+             overwrite=True, params=SimParams(stripe_duty=0.35))
+    rec = Recording(path)
+    res = identify_sequence(rec.rig, _features(rec, NOISE), IdentifyConfig())
+    m = _line_metrics(rec, res)
+    assert m["identified_fraction"] >= 0.93
+    assert m["gross_fraction"] <= GOAL_GROSS
+
+
 def test_causal_goal(objects, features):
     res = identify_sequence(objects.rig, features, IdentifyConfig(causal=True))
     m = _line_metrics(objects, res)

@@ -32,6 +32,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--sweep-hz", type=float, default=2.13, help="laser sweep cycles per second (default 2.13: about 2 Hz, free-running)")
     p.add_argument("--noise", type=float, default=1.0, help="scale of shot and read noise (0 = none)")
     p.add_argument("--stripe-period", type=float, default=16.0, help="stripe period in IR pixels")
+    p.add_argument("--stripe-duty", type=float, default=0.5,
+                   help="bright fraction of a stripe period (default 0.5)")
     p.add_argument("--laser-height", type=float, default=7.5, help="laser band height in IR pixels")
     p.add_argument("--bit-depth", type=int, default=8, choices=[8, 16], help="IR PNG bit depth")
     p.add_argument("--background", type=int, default=5, help="number of background frames")
@@ -94,12 +96,15 @@ def run(args) -> int:
         raise InputError("--sweep-hz: must be positive")
     if args.noise < 0:
         raise InputError("--noise: must not be negative")
+    if not 0.1 <= args.stripe_duty <= 0.9:
+        raise InputError(f"--stripe-duty: must lie between 0.1 and 0.9, got {args.stripe_duty}")
     rig = rig_from_args(args)
     base = SimParams()
     params = dataclasses.replace(
         base, waveform=args.waveform, sweep_hz=args.sweep_hz,
         read_noise_dn=base.read_noise_dn * args.noise, shot_noise_gain=base.shot_noise_gain * args.noise,
-        stripe_period_px=args.stripe_period, laser_height_px=args.laser_height, bit_depth=args.bit_depth)
+        stripe_period_px=args.stripe_period, stripe_duty=args.stripe_duty,
+        laser_height_px=args.laser_height, bit_depth=args.bit_depth)
     try:
         stats = simulate(args.output, scene=args.scene, seconds=args.seconds, rig=rig, params=params,
                          seed=args.seed, motion=args.motion, n_background=args.background,
