@@ -1121,3 +1121,38 @@ def dense_error_causes(depth_m: np.ndarray, true_depth_m: np.ndarray, true_mask:
         out["n_" + name] = c
         out[name] = c / n
     return out
+
+
+def hline_jump_distance(true_rows: np.ndarray, *, step_px: float = 2.0) -> np.ndarray:
+    """Columns from each column to the nearest end of its piece of the true H-line.
+
+    The true line (:func:`true_hline_rows`) is cut into pieces where its row changes by more
+    than ``step_px`` between neighbouring columns or where it starts or ends (a column without
+    a line, the image's border). A column next to such a jump is at distance 0 (the first or
+    last column of its piece), the next one inwards at 1, and so on.
+
+    Parameters
+    ----------
+    true_rows : ndarray (W,) float
+        Row of the true line per column, NaN where none.
+    step_px : float, keyword-only
+        Least change of row between neighbouring columns that ends a piece (default 2).
+
+    Returns
+    -------
+    ndarray (W,) int64
+        Distance in columns (also defined where there is no line; meaningful where there is).
+    """
+    t = np.asarray(true_rows, np.float64)
+    W = t.shape[0]
+    has = np.isfinite(t)
+    jump = np.zeros(W + 1, bool)   # jump[c]: between columns c − 1 and c
+    jump[0] = jump[W] = True
+    with np.errstate(invalid="ignore"):
+        jump[1:W] = (has[1:] != has[:-1]) | (np.abs(t[1:] - t[:-1]) > float(step_px))
+    jc = np.flatnonzero(jump)
+    c = np.arange(W)
+    j = np.searchsorted(jc, c, side="right")      # first jump right of column c
+    left = c - jc[j - 1]
+    right = jc[j] - 1 - c
+    return np.minimum(left, right).astype(np.int64)

@@ -56,6 +56,9 @@ speed). The stage is split so that a streaming pipeline can hold a few frames' e
      partly covered, the middle of its two edges if they are a band height apart
      (``edge_width_tol``, ``edge_shift_px``); where an edge of the static scene cuts a band
      narrower (``cut_width``), half a band height from its intact end.
+   * **Cut along the line** (``anchor_reach_px``). Where the band narrows from column to
+     column towards an occluding edge with one end in line with the whole band a few columns
+     away, the centre keeps its distance from that intact end.
    * **Kinks** (optional, ``kink_px``). A centre that leaves the median of its neighbours along
      the row for a column or two (a band cut by an occluding edge, a late switch between two
      curves) is dropped: ambiguous is better dropped than wrong.
@@ -64,10 +67,17 @@ speed). The stage is split so that a streaming pipeline can hold a few frames' e
    the path) are compiled with numba; ``bench/bench_features.py`` measures the stage.
 
 Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480, offline): recall
-within 1 px / false found columns 0.969 / 1.8 % (walk), 0.979 / 1.2 % (objects), 0.985 / 1.0 %
+within 1 px / false found columns 0.970 / 1.7 % (walk), 0.980 / 1.2 % (objects), 0.985 / 0.9 %
 (planes); against every crossing of the laser plane with a surface
-(``evaluate.hline_geometric_metrics``) false 1.5 / 1.0 / 0.8 %. On 2 s captures (60 frames,
-``bench/bench_hline.py``) 0.962 / 2.1 % (walk), 0.973 / 1.6 % (objects). Split by
+(``evaluate.hline_geometric_metrics``) false 1.4 / 1.0 / 0.8 %. Of the columns still missed on
+walk (521), 232 are the first two columns of a piece of the line next to a jump (the true row
+changes by more than 2 px, or the line starts or ends); of the 324 within four columns of one,
+194 have no candidate within 1.5 rows of the truth, 94 of them no band in the image either (the
+unsmoothed response within a row of the truth is below 5 DN: the truth counts lit a column that
+the edge leaves at a few DN). 77 more (planes: 145) are one case, a shelf's 2 cm front at 3.1 m,
+about 4 rows tall, that cuts the band at both ends: the image does not hold its centre. On 2 s
+captures (60 frames, ``bench/bench_hline.py``, before the cut-along-the-line test) 0.962 / 2.1 %
+(walk), 0.973 / 1.6 % (objects). Split by
 ``evaluate.hline_plain_columns``: where the band lies whole on one surface (92–93 % of the true
 columns at 640×480) recall 0.989 / 0.992 and false 0.3 / 0.2 % — the issue's goals; the rest
 (a depth step inside the band: the bookshelf's boards and books, the subject's outline; a fold:
@@ -1102,6 +1112,65 @@ def _split_centre(res, rows, cols, h, reach, level, max_width, min_diff_px, min_
 
 
 @numba.njit(cache=True, nogil=True)
+def _anchor_cut(row_px, top, bot, lab, decided, reach, tol_px, cut_px, max_w):
+    """Centres of bands cut along the line: ``row_px`` (W,) with the centre moved where the
+    band's bright run (``top``, ``bot`` (W,): its ends at half maximum, rows; NaN none) is
+    narrower by more than ``cut_px`` than the widest run (at most ``max_w`` rows) of the same
+    curve (``lab`` (W,), −1 none) within ``reach`` columns on one side, and one of its ends is
+    in line with that run's (within ``tol_px``) while the other lies more than ``cut_px``
+    inside: a band that an occluding edge or its laser shadow cuts more and more as the line
+    nears the edge. The centre keeps the wider run's distance from the intact end. Where both
+    sides give a centre: their mean if they agree within ``tol_px``, else the centre stays.
+    Columns set by the cut or low-level tests (``decided``) are left alone. The two sides are
+    treated alike, so a mirrored frame gives the mirrored result."""
+    W = row_px.shape[0]
+    out = row_px.copy()
+    # Widest runs first: a column's reference is wider by more than cut_px, so its centre is
+    # final (moved already where it is cut itself) when the column's turn comes.
+    wd = bot - top
+    order = np.argsort(np.where(np.isfinite(wd), -wd, np.inf))
+    for c in order:
+        if lab[c] < 0 or decided[c] or not np.isfinite(row_px[c]) or not np.isfinite(top[c]) \
+                or not np.isfinite(bot[c]):
+            continue
+        n_ok = 0
+        acc0 = 0.0
+        acc1 = 0.0
+        for side in range(2):
+            s = -1 if side == 0 else 1
+            best = -1
+            bw = -1.0
+            for k in range(1, reach + 1):
+                d = c + s * k
+                if d < 0 or d >= W or lab[d] != lab[c] or not np.isfinite(row_px[d]):
+                    break
+                if np.isfinite(top[d]) and np.isfinite(bot[d]) and bot[d] - top[d] > bw \
+                        and bot[d] - top[d] <= max_w:
+                    bw = bot[d] - top[d]
+                    best = d
+            if best < 0 or bw - (bot[c] - top[c]) <= cut_px:
+                continue
+            dt = top[c] - top[best]
+            db = bot[c] - bot[best]
+            if abs(db) <= tol_px and dt > cut_px:
+                v = out[best] + db
+            elif abs(dt) <= tol_px and -db > cut_px:
+                v = out[best] + dt
+            else:
+                continue
+            if n_ok == 0:
+                acc0 = v
+            else:
+                acc1 = v
+            n_ok += 1
+        if n_ok == 1:
+            out[c] = acc0
+        elif n_ok == 2 and abs(acc0 - acc1) <= tol_px:
+            out[c] = 0.5 * (acc0 + acc1)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _drop_between(row_px, min_step, max_dev):
     """``row_px`` with NaN where a found row lies between its two neighbours' (columns c − 1 and
     c + 1, both found) that differ by more than ``min_step`` rows, more than ``max_dev`` rows
@@ -1199,6 +1268,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                  cut_ratio: float = 3.0, cut_dn: float = 3.0, cut_window_px: int = 4,
                  split_level: float = 0.6, split_reach: float = 0.75, split_part: float = 0.4,
                  split_diff_px: float = 0.25, step_px: float = 2.0, intact_px: float = 3.0,
+                 anchor_reach_px: int = 3, anchor_tol_px: float = 0.5,
+                 anchor_cut_px: float = 1.0, anchor_max_width: float = 1.25,
                  _trace=None) -> HLine:
     """The H-line of one frame, cleaned with two other frames.
 
@@ -1376,6 +1447,25 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         recall within 1 px walk 0.9600 → 0.9622, objects 0.9707 → 0.9730, false columns
         2.10 → 2.12 %, 1.60 → 1.63 %; 12 frames at 320×240: walk 0.936 → 0.941, objects
         0.961 → 0.965, false columns 5.4 → 5.2 %, 3.9 → 3.7 %.
+    anchor_reach_px, anchor_tol_px, anchor_cut_px, anchor_max_width : keyword-only
+        A band cut more and more along the line, as it nears an occluding edge (the subject's
+        outline, a limb) or the edge's laser shadow: where a chosen centre's bright run (of the
+        residual, smoothed along its curve, at half maximum) is narrower by more than
+        ``anchor_cut_px`` rows (default 1) than the widest run of the same curve within
+        ``anchor_reach_px`` columns on one side (default 3; 0: no such test), that run at most
+        ``anchor_max_width`` band heights tall (default 1.25: a whole band, not a blob), and
+        one end of the narrow run lies within ``anchor_tol_px`` rows (default 0.5) of that
+        run's while the other lies more than ``anchor_cut_px`` inside, the centre keeps the
+        wider run's distance from the intact end (the centroid leans away from the cut). Both
+        sides are looked at (their centres must agree within ``anchor_tol_px``, else the
+        centre stays); columns that the cut test or the low-level test set are left alone.
+        Unlike the cut test it needs no edge of the static scene (a moving subject's outline
+        has none in the other frames' minimum). 30 frames at 640×480 (``bench_features``):
+        recall within 1 px walk 0.9689 → 0.9698, objects 0.9790 → 0.9798, planes 0.9848 →
+        0.9851; false columns 1.76 → 1.66 %, 1.22 → 1.15 %, 0.96 → 0.93 %; 12 frames at
+        320×240: recall 0.9305 → 0.9329, 0.9630 → 0.9639, planes unchanged; false 6.45 →
+        6.32 %, 4.09 → 3.98 %. Reach 4: a little more at 1 px, less within 3 px (walk 3 px
+        recall 0.9765 → 0.9759); reach 2 about half the gain.
     xor_tol_px : int, keyword-only
         Tolerance of "the same place" of the mask XOR, pixels (default 1).
     height_px : float, keyword-only
@@ -1415,7 +1505,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
     ints = dict(xor_tol_px=xor_tol_px, link_gap_px=link_gap_px, bridge_gap_px=bridge_gap_px,
                 min_length_px=min_length_px, motion_grow_px=motion_grow_px,
                 motion_window_px=motion_window_px, kink_half_px=kink_half_px,
-                cut_window_px=cut_window_px)
+                cut_window_px=cut_window_px, anchor_reach_px=anchor_reach_px)
     for name, v in ints.items():
         if int(v) < 0:
             raise InputError(f"{name} must be >= 0, got {v!r}")
@@ -1431,7 +1521,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                     ("split_level", split_level), ("split_reach", split_reach),
                     ("split_diff_px", split_diff_px), ("split_part", split_part),
                     ("step_px", step_px),
-                    ("intact_px", intact_px)):
+                    ("intact_px", intact_px), ("anchor_tol_px", anchor_tol_px),
+                    ("anchor_cut_px", anchor_cut_px), ("anchor_max_width", anchor_max_width)):
         _check_nonnegative(name, v)
     gap_th = float(threshold if gap_threshold is None else gap_threshold)
 
@@ -1612,6 +1703,7 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                                _gauss(float(centre_smooth_px)), int(math.ceil(0.5 * h)) + 3)
         out[cols] = _band_centre(rc, rows, cols, h, float(edge_width_tol),
                                  float(edge_shift_px))
+        decided = np.zeros(W, bool)   # centres that the cut and low-level tests set
         if cut_width > 0 and len(cols):
             # A band cut by an edge: the centre from its intact side.
             cut = ~np.isfinite(mids) & (srcs == 0)
@@ -1641,9 +1733,25 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
                         bot_cut &= above < float(low_level) * pk
                     out[cols[ci[top_cut]]] = b5[top_cut] - 0.5 * h
                     out[cols[ci[bot_cut]]] = t5[bot_cut] + 0.5 * h
+                    decided[cols[ci[top_cut | bot_cut]]] = True
         # A band whose brightness steps inside it: the middle of its extent.
         low = np.isfinite(mids)
         out[cols[low]] = mids[low]
+        decided[cols[low]] = True
+        if anchor_reach_px > 0 and len(cols):
+            # Where the band narrows along the line (towards an occluding edge that cuts it, or
+            # the edge's laser shadow), the centre keeps its distance from the end that stays
+            # in line with the whole band nearby.
+            t5, b5 = _band_run(rc, rows, cols, h, 0.5, 0.0)
+            lab = np.full(W, -1, np.int64)
+            lab[cols] = curve[cols]
+            tw = np.full(W, np.nan)
+            bw = np.full(W, np.nan)
+            tw[cols] = t5
+            bw[cols] = b5
+            out = _anchor_cut(out, tw, bw, lab, decided, int(anchor_reach_px),
+                               float(anchor_tol_px), float(anchor_cut_px),
+                               float(anchor_max_width) * h)
     else:
         out[cols] = _centroid(sresp, rows, cols, h)
     if _trace is not None and res is not None:
