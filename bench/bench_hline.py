@@ -22,7 +22,11 @@ shadow) split by the subject's mask (``gt/ir_mask``):
   with, for the misses of each part, the stage that lost them (``lost_*``: no candidate within
   1.5 rows after the peaks, the motion test, the band-shape tests, the curves; ``path``: a
   candidate was left but no row chosen; ``centre``: a row chosen, its centre more than 1 px
-  off).
+  off);
+* the same figures and stages split by the distance to the nearest jump of the true line
+  (``evaluate.hline_jump_distance``: the true row changes by more than 2 px between
+  neighbouring columns, or the line starts or ends): ``near_jump`` columns (the first
+  ``--near`` + 1 columns of a piece, default 2) and the rest (``far_jump``).
 
 The last line printed is one JSON object with everything.
 
@@ -60,7 +64,8 @@ def band_truth(laser: np.ndarray, fg: np.ndarray) -> dict:
     return out
 
 
-def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> dict:
+def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1,
+        near_px: int = 2) -> dict:
     rec = Recording(rec_path)
     n = rec.n_ir
     cands = [hl.hline_candidates(rec.ir_frame(i)) for i in range(n)]
@@ -72,9 +77,10 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
     rig = rec.rig
     rays = rig.ir_camera.ray_grid()
     betas = rec.gt_hplane()
-    acc = dict(found=[], true=[], plain=[], xr=[], xc=[])
+    acc = dict(found=[], true=[], plain=[], near=[], xr=[], xc=[])
+    parts = ("plain", "hard", "near_jump", "far_jump")
     lost = {part: dict.fromkeys(("peaks", "motion", "shape", "curves", "path", "centre"), 0)
-            for part in ("plain", "hard")}
+            for part in parts}
     for i in range(1, n - 1, stride):
         laser = rec.gt_extra_mask("ir_laser", i)
         truth = band_truth(laser, rec.gt_ir_mask(i))
@@ -104,12 +110,15 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
         W = laser.shape[1]
         t = ev.true_hline_rows(z, rays, rig.my_m, float(betas[i]), laser)
         plain = ev.hline_plain_columns(z, laser, t)
+        near = ev.hline_jump_distance(t) <= near_px
+        sels = dict(plain=plain, hard=~plain, near_jump=near, far_jump=~near)
         xr, xc = ev.true_hline_crossings(z, rays, rig.my_m, float(betas[i]))
         acc["xr"].append(xr)
         acc["xc"].append(xc + len(acc["found"]) * W)
         acc["found"].append(row)
         acc["true"].append(t)
         acc["plain"].append(plain)
+        acc["near"].append(near)
         miss = np.isfinite(t) & ~(np.abs(row - t) <= 1.0)
         left = np.ones(W, bool)   # misses not yet attributed to a stage
         for s in STAGES[:-1]:
@@ -119,9 +128,9 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
             near[cc[ok]] = True
             gone = miss & left & ~near
             left &= ~gone
-            for part, sel in (("plain", plain), ("hard", ~plain)):
+            for part, sel in sels.items():
                 lost[part][s] += int((gone & sel).sum())
-        for part, sel in (("plain", plain), ("hard", ~plain)):
+        for part, sel in sels.items():
             lost[part]["path"] += int((miss & left & sel & ~np.isfinite(row)).sum())
             lost[part]["centre"] += int((miss & left & sel & np.isfinite(row)).sum())
         pc = hline_part_counts(row, laser, rec.gt_ir_mask(i), tol_px=tol_px)
@@ -147,6 +156,12 @@ def run(rec_path: Path, kw: dict, *, tol_px: float = 1.5, stride: int = 1) -> di
     out["hline_hard"] = dict(ev.hline_metrics(np.where(hard, F, np.nan),
                                               np.where(hard, T, np.nan)), lost=lost["hard"])
     out["hline_hard"]["share_of_true"] = float(hard.sum() / max(np.isfinite(T).sum(), 1))
+    N = np.concatenate(acc["near"])
+    for part, sel in (("near_jump", N), ("far_jump", ~N)):
+        out[f"hline_{part}"] = dict(ev.hline_metrics(np.where(sel, F, np.nan),
+                                                     np.where(sel, T, np.nan)), lost=lost[part])
+        out[f"hline_{part}"]["share_of_true"] = float((np.isfinite(T) & sel).sum()
+                                                      / max(np.isfinite(T).sum(), 1))
     out["hline_found_no_true"] = int((np.isfinite(F) & ~np.isfinite(T)).sum())
     return out
 
@@ -164,6 +179,8 @@ def main(argv=None) -> int:
     ap.add_argument("--kw", default="", help="locate_hline keyword arguments, e.g. 'own_ratio=0'")
     ap.add_argument("--tol", type=float, default=1.5)
     ap.add_argument("--stride", type=int, default=1)
+    ap.add_argument("--near", type=int, default=2,
+                    help="columns from a jump of the true line that count as near it")
     a = ap.parse_args(argv)
     kw = eval(f"dict({a.kw})", {})  # a benchmark's own command line
     # Warm-up: compile or load the kernels before anything is timed.
@@ -192,12 +209,12 @@ def main(argv=None) -> int:
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         paths = [tmp / "rec"]
     for p in paths:
-        r = run(p, kw, tol_px=a.tol, stride=a.stride)
+        r = run(p, kw, tol_px=a.tol, stride=a.stride, near_px=a.near)
         results.append(r)
         print(f"{p.name}: fg {r['fg_recall']:.3f}  bg {r['bg_recall']:.3f}  false "
               f"{100 * r['false']:.2f} %  stages {r['fg_stages']}  anywhere "
               f"{r['fg_found_anywhere']:.3f}  {r['locate_ms']:.1f} ms/frame", flush=True)
-        for name in ("hline", "hline_plain", "hline_hard"):
+        for name in ("hline", "hline_plain", "hline_hard", "hline_near_jump", "hline_far_jump"):
             m = r[name]
             print(f"  {name:12s} recall {m['recall']:.4f}  false {100 * m['false_fraction']:.2f} %"
                   f"  n_true {m['n_true']}  n_found {m['n_found']}"
