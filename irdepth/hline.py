@@ -70,19 +70,20 @@ Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480, off
 within 1 px / false found columns 0.970 / 1.7 % (walk), 0.980 / 1.2 % (objects), 0.985 / 0.9 %
 (planes); against every crossing of the laser plane with a surface
 (``evaluate.hline_geometric_metrics``) false 1.4 / 1.0 / 0.8 %. Of the columns still missed on
-walk (521), 232 are the first two columns of a piece of the line next to a jump (the true row
-changes by more than 2 px, or the line starts or ends); of the 324 within four columns of one,
+walk (519), 231 are the first two columns of a piece of the line next to a jump (the true row
+changes by more than 2 px, or the line starts or ends); of the 323 within four columns of one,
 194 have no candidate within 1.5 rows of the truth, 94 of them no band in the image either (the
 unsmoothed response within a row of the truth is below 5 DN: the truth counts lit a column that
 the edge leaves at a few DN). 77 more (planes: 145) are one case, a shelf's 2 cm front at 3.1 m,
 about 4 rows tall, that cuts the band at both ends: the image does not hold its centre. On 2 s
-captures (60 frames, ``bench/bench_hline.py``, before the cut-along-the-line test) 0.962 / 2.1 %
-(walk), 0.973 / 1.6 % (objects). Split by
+captures (60 frames, ``bench/bench_hline.py``) 0.963 / 2.0 % (walk), 0.974 / 1.5 % (objects);
+within two columns of a jump of the true line (9 % and 7 % of the true columns) 0.80 / 13 % and
+0.86 / 11 %, elsewhere 0.979 / 1.0 % and 0.983 / 0.9 %. Split by
 ``evaluate.hline_plain_columns``: where the band lies whole on one surface (92–93 % of the true
 columns at 640×480) recall 0.989 / 0.992 and false 0.3 / 0.2 % — the issue's goals; the rest
 (a depth step inside the band: the bookshelf's boards and books, the subject's outline; a fold:
-a book's front turning into its top; a band cut to a few lit rows) recall 0.66 / 0.72, false
-14–18 %, where the image does not fix the plane's crossing to a pixel. Found where the truth
+a book's front turning into its top; a band cut to a few lit rows) recall 0.67 / 0.73, false
+13–17 %, where the image does not fix the plane's crossing to a pixel. Found where the truth
 has no line at all: 0.6 % of found columns (the last column of a surface at a vertical edge,
 which the truth's laser mask leaves unlit).
 
@@ -1461,8 +1462,8 @@ def locate_hline(response, mask, prev_mask=None, next_mask=None, *, prev_respons
         centre stays); columns that the cut test or the low-level test set are left alone.
         Unlike the cut test it needs no edge of the static scene (a moving subject's outline
         has none in the other frames' minimum). 30 frames at 640×480 (``bench_features``):
-        recall within 1 px walk 0.9689 → 0.9698, objects 0.9790 → 0.9798, planes 0.9848 →
-        0.9851; false columns 1.76 → 1.66 %, 1.22 → 1.15 %, 0.96 → 0.93 %; 12 frames at
+        recall within 1 px walk 0.9689 → 0.9699, objects 0.9790 → 0.9798, planes 0.9848 →
+        0.9851; false columns 1.76 → 1.65 %, 1.22 → 1.15 %, 0.96 → 0.93 %; 12 frames at
         320×240: recall 0.9305 → 0.9329, 0.9630 → 0.9639, planes unchanged; false 6.45 →
         6.32 %, 4.09 → 3.98 %. Reach 4: a little more at 1 px, less within 3 px (walk 3 px
         recall 0.9765 → 0.9759); reach 2 about half the gain.
