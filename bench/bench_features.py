@@ -256,7 +256,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sx", type=float, default=None,
                     help="stripe light baseline Sx in metres (negative: light on the left)")
-    ap.add_argument("--waveform", default="triangle", choices=["triangle", "sawtooth"],
+    ap.add_argument("--waveform", default="triangle", choices=["triangle", "sawtooth", "sine"],
                     help="laser sweep waveform")
     ap.add_argument("--live", action="store_true",
                     help="clean the H-line with the two previous frames (causal) instead of the "

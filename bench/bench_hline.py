@@ -174,7 +174,7 @@ def main(argv=None) -> int:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--sx", type=float, default=None)
-    ap.add_argument("--waveform", default=None, choices=("triangle", "sawtooth"))
+    ap.add_argument("--waveform", default=None, choices=("triangle", "sawtooth", "sine"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--kw", default="", help="locate_hline keyword arguments, e.g. 'own_ratio=0'")
     ap.add_argument("--tol", type=float, default=1.5)
