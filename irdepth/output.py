@@ -115,6 +115,9 @@ class OutputWriter:
                 raise InputError(f"{self.out}: output folder is not empty (use --overwrite to replace it)")
             if not (self.out / "summary.json").exists() and not (self.out / "depth").exists():
                 raise InputError(f"{self.out}: not overwriting a non-empty folder that is not a reconstruction")
+            # The old summary first: a run stopped while cleaning up must not leave it
+            # vouching for the files that are gone.
+            (self.out / "summary.json").unlink(missing_ok=True)
             for sub in ("depth", "ir_lines", "lines", "vis_mask", "cloud"):
                 d = self.out / sub
                 if d.is_dir():
@@ -122,8 +125,12 @@ class OutputWriter:
                         f.unlink()
             for f in ("summary.json", "preview.mp4", "preview.png"):
                 (self.out / f).unlink(missing_ok=True)
-        for sub in ("depth", "ir_lines", "lines", "vis_mask"):
-            (self.out / sub).mkdir(parents=True, exist_ok=True)
+        try:
+            for sub in ("depth", "ir_lines", "lines", "vis_mask"):
+                (self.out / sub).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InputError(f"{self.out}: cannot create the output folder ({e.strerror}: "
+                             f"{e.filename})") from None
 
     def _png(self, sub: str, index: int, img: np.ndarray) -> None:
         ok, buf = cv2.imencode(".png", img, _PNG_PARAMS)
@@ -210,13 +217,40 @@ class ReconstructionReader:
         if not sp.is_file():
             raise InputError(f"{sp}: missing (not a reconstruction, or one that did not finish)")
         try:
-            self.summary = json.loads(sp.read_text())
-        except json.JSONDecodeError as e:
+            self.summary = json.loads(sp.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise InputError(f"{sp}: not valid JSON ({e})") from None
+        except OSError as e:
+            raise InputError(f"{sp}: cannot read ({e.strerror})") from None
+        if not isinstance(self.summary, dict):
+            raise InputError(f"{sp}: expected a JSON object, got {type(self.summary).__name__}")
         if not self.summary.get("complete", False):
             raise InputError(f"{sp}: the reconstruction did not complete ({self.summary.get('error', 'no reason given')})")
-        self.depth_frames = sorted(int(p.stem) for p in (self.out / "depth").glob("*.png"))
-        self.ir_frames = sorted(int(p.stem) for p in (self.out / "ir_lines").glob("*.png"))
+        self.depth_frames = sorted(int(p.stem) for p in (self.out / "depth").glob("*.png") if p.stem.isdigit())
+        self.ir_frames = sorted(int(p.stem) for p in (self.out / "ir_lines").glob("*.png") if p.stem.isdigit())
+        self._check_frames(sp)
+
+    def _check_frames(self, sp: Path) -> None:
+        """The frames ``summary.json`` lists (``frames``: one entry per IR frame, with
+        ``vis_frame`` where a VIS frame was densified) must all be there: a reconstruction
+        whose files were lost or removed is refused, not evaluated on what is left."""
+        frames = self.summary.get("frames")
+        if frames is None:
+            return  # a summary that lists nothing (hand-written): take the folders as they are
+        if not isinstance(frames, list) or not all(isinstance(f, dict) for f in frames):
+            raise InputError(f"{sp}: frames: expected a list of objects")
+        n_ir = self.summary.get("n_ir")
+        if isinstance(n_ir, int) and len(frames) != n_ir:
+            raise InputError(f"{sp}: lists {len(frames)} IR frames but n_ir is {n_ir}")
+        have_ir, have_vis = set(self.ir_frames), set(self.depth_frames)
+        for f in frames:
+            i, k = f.get("ir_frame"), f.get("vis_frame")
+            if isinstance(i, int) and i not in have_ir:
+                raise InputError(f"{self.out / 'ir_lines' / f'{i:06d}.png'}: missing, but "
+                                 f"{sp.name} lists IR frame {i} (files lost or removed since)")
+            if isinstance(k, int) and k not in have_vis:
+                raise InputError(f"{self.out / 'depth' / f'{k:06d}.png'}: missing, but "
+                                 f"{sp.name} lists VIS frame {k} (files lost or removed since)")
 
     def _png(self, sub: str, index: int) -> np.ndarray:
         p = self.out / sub / f"{index:06d}.png"

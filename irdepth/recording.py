@@ -416,6 +416,9 @@ class Recording:
             raise InputError(f"{self.path}: no such recording folder")
         if not self.path.is_dir():
             raise InputError(f"{self.path}: not a folder (a recording is a folder with rig.toml)")
+        if self.path.name.endswith(".partial") and (self.path / "rig.toml").is_file():
+            raise InputError(f"{self.path}: an unfinished recording (a writer keeps the .partial "
+                             f"name until it closes cleanly); rename it to use what it holds")
         self.notes: list[str] = []
         self.rig = rig if rig is not None else load_rig(self.path / "rig.toml")
         self._ir = self._vis = None
@@ -582,10 +585,17 @@ class Recording:
                 if i in seen:
                     raise InputError(f"{hp}: line {line}: a second row for ir_frame {i}")
                 seen.add(i)
-                beta[i] = _csv_float(hp, line, "beta", r["beta"])
+                b = _csv_float(hp, line, "beta", r["beta"])
+                if math.isinf(b):
+                    raise InputError(f"{hp}: line {line}: beta must be finite (or nan: unknown), "
+                                     f"got {r['beta']!r}")
+                beta[i] = b
             missing = self.n_ir - len(seen)
-            if missing:
-                self._note(f"{hp}: no row for {missing} of the {self.n_ir} IR frames; their β is NaN")
+            unknown = len(seen) - int(np.isfinite(beta).sum())  # rows that say nan
+            if missing or unknown:
+                what = " and ".join(s for s in (f"no row for {missing}" if missing else "",
+                                                f"a nan β for {unknown}" if unknown else "") if s)
+                self._note(f"{hp}: {what} of the {self.n_ir} IR frames; their β is NaN")
             self._hplane, self._hplane_rows = beta, len(seen)
         vp = gt / "vplanes.csv"
         if vp.is_file():
@@ -595,8 +605,11 @@ class Recording:
                 pol = _csv_int(vp, line, "polarity", r["polarity"])
                 if pol not in (1, -1):
                     raise InputError(f"{vp}: line {line}: polarity must be +1 or -1, got {pol}")
-                out[k] = (_csv_int(vp, line, "edge", r["edge"]), pol,
-                          _csv_float(vp, line, "alpha", r["alpha"]))
+                a = _csv_float(vp, line, "alpha", r["alpha"])
+                if not math.isfinite(a):
+                    raise InputError(f"{vp}: line {line}: alpha must be a finite number, "
+                                     f"got {r['alpha']!r}")
+                out[k] = (_csv_int(vp, line, "edge", r["edge"]), pol, a)
             self._vplanes = out
 
     # -- frames -------------------------------------------------------------------------------
@@ -707,11 +720,12 @@ class Recording:
         n, what, shape = parts[part]
         i = self._check_index(index, n, what)
         p = self.path / "gt" / part / f"{i:06d}.png"
-        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) if p.is_file() else None
-        if img is None:
+        if not p.is_file():
             if not required:
                 return None
-            raise InputError(f"{p}: missing or unreadable (the simulator's extra truth is needed)")
+            raise InputError(f"{p}: missing (the simulator's extra truth is needed)")
+        _png_header(p)  # empty, not a PNG or cut short: say so rather than skip the mask
+        img = _to_gray(_decode_png(p))
         if img.shape != shape:
             raise InputError(f"{p}: mask is {img.shape[1]}×{img.shape[0]}, the {what} camera is "
                              f"{shape[1]}×{shape[0]}")
@@ -896,8 +910,12 @@ class RecordingWriter:
             else:
                 raise InputError(f"{self.partial}: exists and does not look like an unfinished "
                                  f"recording; remove it first")
-        self.partial.mkdir(parents=True)
-        save_rig(rig, self.partial / "rig.toml")
+        try:
+            self.partial.mkdir(parents=True)
+            save_rig(rig, self.partial / "rig.toml")
+        except OSError as e:
+            raise InputError(f"{self.path}: cannot create the recording folder "
+                             f"({e.strerror}: {e.filename})") from None
         self._written: dict[str, set[int]] = {}
         self._closed = False
 
@@ -1061,6 +1079,10 @@ class RecordingWriter:
             raise InputError(f"{self.partial}: no IR frames were written")
         n_vis = contiguous("vis")
         want = self.rig.timing.vis_count(n_ir)
+        if want == 0:
+            raise InputError(f"{self.partial / 'vis'}: no VIS frame pairs with the {n_ir} IR "
+                             f"frames (timing.vis_offset = {self.rig.timing.vis_offset}); a "
+                             f"recording needs at least one")
         if n_vis != want:
             raise InputError(f"{self.partial / 'vis'}: {n_vis} VIS frames written but {n_ir} IR "
                              f"frames need {want} (vis_every={self.rig.timing.vis_every}, "

@@ -399,7 +399,35 @@ def _camera_fields(s: _Section) -> dict:
         raise s.fail("cx_px", f"{f['cx_px']:g} is far outside the image width {f['width_px']}")
     if not -0.5 * f["height_px"] <= f["cy_px"] <= 1.5 * f["height_px"]:
         raise s.fail("cy_px", f"{f['cy_px']:g} is far outside the image height {f['height_px']}")
+    fold = _radial_fold(f)
+    if fold is not None:
+        raise s.fail("distortion", f"{list(f['distortion'])} folds the image over: the radial term "
+                                   f"r·(1 + k1·r² + k2·r⁴ + k3·r⁶) stops growing at r = {fold[0]:.3g}, "
+                                   f"short of the image corner's r = {fold[1]:.3g} (normalised "
+                                   f"radius); no lens maps the image so")
     return f
+
+
+def _radial_fold(f: dict) -> tuple[float, float] | None:
+    """Where the radial distortion of camera fields ``f`` stops increasing before it reaches the
+    image's farthest corner: (r where it turns, the corner's distorted r), normalised
+    coordinates; None if it increases all the way (every pixel is one ray). Tangential terms
+    are left out (they are small wherever a calibration is meaningful)."""
+    k1, k2, _, _, k3 = f["distortion"]
+    if k1 >= 0 and k2 >= 0 and k3 >= 0:
+        return None
+    w, h = f["width_px"], f["height_px"]
+    corner = max(math.hypot((u - f["cx_px"]) / f["fx_px"], (v - f["cy_px"]) / f["fy_px"])
+                 for u in (-0.5, w - 0.5) for v in (-0.5, h - 0.5))
+    r = np.linspace(0.0, 3.0 * corner + 0.5, 6001)
+    r2 = r * r
+    rd = r * (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)))
+    reach = np.flatnonzero(rd >= corner)
+    stop = int(reach[0]) if reach.size else len(r) - 1
+    turn = np.flatnonzero(np.diff(rd[:stop + 1]) <= 0)
+    if turn.size == 0:
+        return None
+    return float(r[turn[0]]), float(corner)
 
 
 def _section(data: dict, name: str, source: str) -> _Section:
@@ -546,6 +574,9 @@ def load_rig(path: str | Path) -> Rig:
         raise RigError(f"{path}: file not found") from None
     except OSError as e:
         raise RigError(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise RigError(f"{path}: not a text file (byte {e.start} is not UTF-8; rig.toml is "
+                       f"UTF-8 TOML)") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

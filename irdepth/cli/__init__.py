@@ -53,6 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     except (InputError, RigError) as e:
         print(f"irdepth {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a path that cannot be read or written: one line naming it
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"irdepth {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"irdepth {args.command}: interrupted", file=sys.stderr)
         return 130

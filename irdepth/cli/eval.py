@@ -20,15 +20,21 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def run_eval(reconstruction, recording, output=None):
+    from irdepth.errors import InputError
     from irdepth.evaluate import evaluate_sequence
     from irdepth.output import ReconstructionReader
     from irdepth.recording import Recording
     from irdepth.report import write_report
 
+    out = Path(output) if output else Path(reconstruction) / "eval"
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder (the report goes into a folder)")
     recon = ReconstructionReader(reconstruction)
+    if not recon.ir_frames and not recon.depth_frames:
+        raise InputError(f"{recon.out}: holds no ir_lines/ or depth/ frames; nothing to evaluate")
     rec = Recording(recording)
     metrics = evaluate_sequence(recon, rec)
-    report = write_report(metrics, recon, rec, Path(output) if output else Path(reconstruction) / "eval")
+    report = write_report(metrics, recon, rec, out)
     return metrics, report
 
 

@@ -3,8 +3,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 
 from irdepth.errors import InputError
+
+MAX_SIZE_PX = 8192
+"""Largest --width / --height: a frame of the renderer's buffers must fit in memory."""
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -90,10 +94,26 @@ def run(args) -> int:
         raise InputError(f"--scene: unknown scene {args.scene!r}; known: {', '.join(SCENES)}")
     if args.width < 32 or args.height < 24:
         raise InputError(f"--width/--height: {args.width}x{args.height} is too small (at least 32x24)")
-    if not args.sweep_hz > 0:
-        raise InputError("--sweep-hz: must be positive")
-    if args.noise < 0:
-        raise InputError("--noise: must not be negative")
+    if args.width > MAX_SIZE_PX or args.height > MAX_SIZE_PX:
+        raise InputError(f"--width/--height: {args.width}x{args.height} is too large (at most "
+                         f"{MAX_SIZE_PX}x{MAX_SIZE_PX})")
+    if not (math.isfinite(args.sweep_hz) and args.sweep_hz > 0):
+        raise InputError(f"--sweep-hz: must be a positive number, got {args.sweep_hz}")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise InputError(f"--noise: must be a number, 0 or more, got {args.noise}")
+    if not (math.isfinite(args.stripe_period) and args.stripe_period >= 2):
+        raise InputError(f"--stripe-period: must be at least 2 IR pixels (one lit, one dark), "
+                         f"got {args.stripe_period}")
+    if not (math.isfinite(args.laser_height) and args.laser_height > 0):
+        raise InputError(f"--laser-height: must be a positive number of IR pixels, got {args.laser_height}")
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0):
+        raise InputError(f"--speed: must be a positive playback speed, got {args.speed}")
+    if args.background < 1:
+        raise InputError(f"--background: a recording needs at least 1 background frame, got {args.background}")
+    if args.frames is not None and args.frames < 1:
+        raise InputError(f"--frames: must be 1 or more, got {args.frames}")
+    if args.frames is None and not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise InputError(f"--seconds: must be a positive number, got {args.seconds}")
     rig = rig_from_args(args)
     base = SimParams()
     params = dataclasses.replace(
