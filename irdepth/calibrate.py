@@ -37,8 +37,10 @@ a camera that is not level.
 """
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1334,6 +1336,10 @@ def _read_settings(path: Path) -> dict:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         return {}
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: not a text file (byte {e.start} is not UTF-8)") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{path}: not valid TOML ({e})") from None
 
@@ -1354,6 +1360,12 @@ def _board_from_settings(data: dict, path: Path) -> Board:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0:
             raise InputError(f"{path}: [board] {key}: expected a non-negative number, got {v!r}")
         extra[key.replace("_mm", "_m")] = float(v) / 1000.0
+    known = ("inner_corners", "square_mm", "border_mm", "thickness_mm")
+    for key in b:
+        if key not in known:  # a misspelt optional key would silently read as 0
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            warnings.warn(f"{path}: [board] {key}: unknown key, ignored{hint}", stacklevel=2)
     return Board(cols=ic[0], rows=ic[1], square_m=float(sq) / 1000.0, **extra)
 
 

@@ -206,11 +206,36 @@ def read_ply(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([rec["x"], rec["y"], rec["z"]], 1), np.stack([rec["r"], rec["g"], rec["b"]], 1)
 
 
-class ReconstructionReader:
-    """Reads a reconstruction folder written by :class:`OutputWriter` (for evaluation and tools)."""
+LINES_KEYS = ("row", "col_px", "start", "method", "depth_m", "hline_row_px", "beta")
+"""Members of ``lines/NNNNNN.npz`` that :class:`ReconstructionReader` requires (evaluation uses them)."""
 
-    def __init__(self, out: str | Path):
+
+class ReconstructionReader:
+    """Reads a reconstruction folder written by :class:`OutputWriter` (for evaluation and tools).
+
+    Opening checks ``summary.json`` (a JSON object that says ``"complete": true``; its ``frames``
+    and ``ir_frames``, where given, must be what a reconstruction writes, and every frame it
+    lists must have its files) and the header of every PNG of ``depth/``, ``ir_lines/`` and
+    ``vis_mask/``: whole (the end chunk is there), 16-bit gray (a mask 8-bit), of the size given
+    here or else of the folder's first frame. Frames are checked again as they are decoded, and
+    a line archive must hold :data:`LINES_KEYS` of matching lengths. Any fault is an
+    :class:`~irdepth.errors.InputError` naming the file.
+
+    Parameters
+    ----------
+    out : path
+        The reconstruction folder.
+    ir_shape, vis_shape : (H, W), optional
+        The IR and VIS cameras' image shapes the frames must have (e.g. the recording's).
+    """
+
+    def __init__(self, out: str | Path, *, ir_shape: tuple[int, int] | None = None,
+                 vis_shape: tuple[int, int] | None = None):
         self.out = Path(out)
+        self._shapes: dict[str, tuple[int, int] | None] = {
+            "depth": tuple(vis_shape) if vis_shape else None,
+            "vis_mask": tuple(vis_shape) if vis_shape else None,
+            "ir_lines": tuple(ir_shape) if ir_shape else None}
         if not self.out.is_dir():
             raise InputError(f"{self.out}: reconstruction folder not found")
         sp = self.out / "summary.json"
@@ -229,11 +254,38 @@ class ReconstructionReader:
         self.depth_frames = sorted(int(p.stem) for p in (self.out / "depth").glob("*.png") if p.stem.isdigit())
         self.ir_frames = sorted(int(p.stem) for p in (self.out / "ir_lines").glob("*.png") if p.stem.isdigit())
         self._check_frames(sp)
+        self._check_headers()
+
+    def _check_headers(self) -> None:
+        """Every PNG of depth/, ir_lines/ and vis_mask/ is whole (its end chunk is there), of the
+        bit depth written and of one size per folder: checked at open from the headers alone."""
+        from irdepth.recording import _png_header
+
+        for sub, frames, bits in (("depth", self.depth_frames, 16), ("ir_lines", self.ir_frames, 16),
+                                  ("vis_mask", None, 8)):
+            folder = self.out / sub
+            paths = ([folder / f"{i:06d}.png" for i in frames] if frames is not None else
+                     sorted(folder.glob("[0-9]*.png")) if folder.is_dir() else [])
+            for p in paths:
+                w, h, bd, colour = _png_header(p)
+                if bd != bits or colour != 0:
+                    raise InputError(f"{p}: {bd}-bit {'gray' if colour == 0 else 'colour'} PNG, "
+                                     f"expected {bits}-bit gray")
+                want = self._shapes.get(sub)
+                if want is None:
+                    self._shapes[sub] = (h, w)
+                elif (h, w) != want:
+                    raise InputError(f"{p}: {w}×{h} image, expected {want[1]}×{want[0]}")
 
     def _check_frames(self, sp: Path) -> None:
         """The frames ``summary.json`` lists (``frames``: one entry per IR frame, with
         ``vis_frame`` where a VIS frame was densified) must all be there: a reconstruction
         whose files were lost or removed is refused, not evaluated on what is left."""
+        rng = self.summary.get("ir_frames")
+        if rng is not None and not (isinstance(rng, list) and len(rng) == 2
+                                    and all(isinstance(v, int) and not isinstance(v, bool) for v in rng)
+                                    and 0 <= rng[0] < rng[1]):
+            raise InputError(f"{sp}: ir_frames: expected [first, stop) IR frame numbers, got {rng!r}")
         frames = self.summary.get("frames")
         if frames is None:
             return  # a summary that lists nothing (hand-written): take the folders as they are
@@ -251,12 +303,33 @@ class ReconstructionReader:
             if isinstance(k, int) and k not in have_vis:
                 raise InputError(f"{self.out / 'depth' / f'{k:06d}.png'}: missing, but "
                                  f"{sp.name} lists VIS frame {k} (files lost or removed since)")
+        lines = self.out / "lines"
+        if lines.is_dir() and any(lines.glob("*.npz")):  # written by irdepth: one per IR frame
+            for f in frames:
+                i = f.get("ir_frame")
+                if isinstance(i, int) and not (lines / f"{i:06d}.npz").is_file():
+                    raise InputError(f"{lines / f'{i:06d}.npz'}: missing, but {sp.name} lists IR "
+                                     f"frame {i} (files lost or removed since)")
 
-    def _png(self, sub: str, index: int) -> np.ndarray:
+    def _png(self, sub: str, index: int, dtype=np.uint16) -> np.ndarray:
+        """Frame ``index`` of ``sub/``: whole PNG, single channel of ``dtype``, the folder's size."""
+        from irdepth.recording import _decode_png, _png_header
+
         p = self.out / sub / f"{index:06d}.png"
-        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise InputError(f"{p}: missing or unreadable")
+        if not p.is_file():
+            raise InputError(f"{p}: missing")
+        _png_header(p)
+        img = _decode_png(p)
+        if img.ndim != 2 or img.dtype != dtype:
+            chans = 1 if img.ndim == 2 else img.shape[2]
+            raise InputError(f"{p}: {chans}-channel {img.dtype} image, expected single-channel "
+                             f"{np.dtype(dtype).name}")
+        want = self._shapes.get(sub)
+        if want is None:
+            self._shapes[sub] = img.shape  # every frame of the folder must match the first read
+        elif img.shape != want:
+            raise InputError(f"{p}: {img.shape[1]}×{img.shape[0]} image, expected "
+                             f"{want[1]}×{want[0]}")
         return img
 
     def depth_m(self, k: int) -> np.ndarray:
@@ -267,11 +340,30 @@ class ReconstructionReader:
 
     def vis_mask(self, k: int) -> np.ndarray | None:
         p = self.out / "vis_mask" / f"{k:06d}.png"
-        return cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) > 0 if p.exists() else None
+        return self._png("vis_mask", k, np.uint8) > 0 if p.exists() else None
 
     def lines(self, i: int) -> dict | None:
+        """The arrays of ``lines/NNNNNN.npz`` (None if the file is absent)."""
+        import zipfile
+
         p = self.out / "lines" / f"{i:06d}.npz"
         if not p.exists():
             return None
-        with np.load(p) as z:
-            return {k: z[k] for k in z.files}
+        try:
+            with open(p, "rb") as fh, np.load(fh, allow_pickle=False) as z:
+                got = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise InputError(f"{p}: corrupt line archive ({type(e).__name__}: {e})") from None
+        missing = [k for k in LINES_KEYS if k not in got]
+        if missing:
+            raise InputError(f"{p}: lacks {', '.join(missing)} (a line archive holds "
+                             f"{', '.join(LINES_KEYS)})")
+        n, start = len(got["row"]), got["start"]
+        if len(got["col_px"]) != n or len(got["depth_m"]) != n:
+            raise InputError(f"{p}: row, col_px and depth_m differ in length "
+                             f"({n}, {len(got['col_px'])}, {len(got['depth_m'])})")
+        if (start.ndim != 1 or len(start) < 1 or start[0] != 0 or start[-1] != n
+                or np.any(np.diff(start) < 0) or len(got["method"]) != len(start) - 1):
+            raise InputError(f"{p}: start does not split the {n} pixels into the "
+                             f"{len(got['method'])} segments of method")
+        return got

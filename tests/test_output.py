@@ -11,7 +11,7 @@ from irdepth.output import OutputWriter, ReconstructionReader, depth_to_png16
 def _arrays(rng, n_pix=500, n_seg=40, width=320):
     return dict(row=rng.integers(0, 240, n_pix).astype(np.int32),
                 col_px=rng.uniform(0, width, n_pix),
-                start=np.sort(rng.integers(0, n_pix, n_seg + 1)).astype(np.int64),
+                start=np.r_[0, np.sort(rng.integers(0, n_pix, n_seg - 1)), n_pix].astype(np.int64),
                 polarity=rng.choice([-1, 1], n_seg).astype(np.int8),
                 alpha=np.where(rng.uniform(size=n_seg) < 0.2, np.nan, rng.normal(0, 0.3, n_seg)),
                 method=rng.integers(0, 6, n_seg).astype(np.int8),

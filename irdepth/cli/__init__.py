@@ -53,6 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     except (InputError, RigError) as e:
         print(f"irdepth {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of our output went away (e.g. `| head`): nothing to say
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except OSError as e:  # a path that cannot be read or written: one line naming it
         where = f"{e.filename}: " if e.filename else ""
         print(f"irdepth {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
