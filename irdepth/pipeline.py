@@ -372,6 +372,12 @@ def _check_config(config: ReconstructConfig) -> None:
     r = config.noise_ref_dn
     if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
         bad("noise_ref_dn", "must be a positive number of DN")
+    if not isinstance(config.identify, IdentifyConfig):
+        bad("identify", "must be an IdentifyConfig")
+    from irdepth.densify import DENSIFY_METHODS
+
+    if config.densify_method is not None and config.densify_method not in DENSIFY_METHODS:
+        bad("densify_method", f"must be None or one of {', '.join(sorted(DENSIFY_METHODS))}")
 
 
 def _laser_height(rec: Recording, config: ReconstructConfig, start: int, stop: int

@@ -192,7 +192,7 @@ class _PngSource:
         self.white_level: int | None = None  # 16-bit gray only: stored level that maps to 65535
         self._clipped_warned = False
         first: tuple[int, Path] | None = None
-        colours: set[int] = set()
+        colours: dict[int, Path] = {}
         for p in files:
             w, h, bd, ct = _png_header(p)
             if (h, w) != shape:
@@ -206,14 +206,15 @@ class _PngSource:
             elif bd != first[0]:
                 raise InputError(f"{p}: {what} frame is {bd}-bit but {first[1].name} is "
                                  f"{first[0]}-bit (all frames of a folder must share one bit depth)")
-            colours.add(ct)
+            colours.setdefault(ct, p)
         self.bit_depth = first[0] if first else 8
         want = {0} if gray else {2, 6}
-        odd = colours - want
+        odd = sorted(set(colours) - want)
         if odd:
             conv = "converted to gray" if gray else "converted to RGB"
             notes.append(f"{folder}: {what} frames stored as "
-                         f"{'/'.join(sorted(_PNG_COLOUR.get(c, str(c)) for c in odd))}, {conv}")
+                         f"{'/'.join(_PNG_COLOUR.get(c, str(c)) for c in odd)}, {conv} "
+                         f"(first: {colours[odd[0]].name})")
         if not gray and self.bit_depth == 16:
             notes.append(f"{folder}: {what} frames are 16-bit, converted to 8-bit")
 
@@ -600,6 +601,9 @@ class Recording:
         vp = gt / "vplanes.csv"
         if vp.is_file():
             rows = _read_csv(vp, ("edge", "polarity", "alpha"))
+            if not rows:
+                raise InputError(f"{vp}: no rows under its header (the stripe light casts at "
+                                 f"least one plane; remove the file if the truth is not known)")
             out = np.zeros(len(rows), VPLANE_DTYPE)
             for k, (line, r) in enumerate(rows):
                 pol = _csv_int(vp, line, "polarity", r["polarity"])

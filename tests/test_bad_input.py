@@ -119,6 +119,22 @@ def test_hplane_beta_that_is_infinite_is_refused(rec):
         Recording(rec)
 
 
+def test_vplanes_table_without_rows_is_refused(rec):
+    """A header alone was read as 'the light casts no plane': truth features came out empty."""
+    (rec / "gt" / "vplanes.csv").write_text("edge,polarity,alpha\n")
+    with pytest.raises(InputError, match=r"vplanes\.csv: no rows under its header"):
+        Recording(rec)
+
+
+def test_one_colour_frame_among_grey_ones_is_named(rec):
+    """One IR frame saved as RGB is converted with the rest; the note named the folder only."""
+    p = rec / "ir" / "000005.png"
+    cv2.imwrite(str(p), cv2.cvtColor(cv2.imread(str(p), cv2.IMREAD_UNCHANGED), cv2.COLOR_GRAY2BGR))
+    with pytest.warns(UserWarning, match=r"ir: IR frames stored as RGB, converted to gray "
+                                         r"\(first: 000005\.png\)"):
+        Recording(rec)
+
+
 # -- unfinished or unwritable recordings ----------------------------------------------------------
 
 def test_unfinished_writer_folder_is_not_a_recording(rec):
@@ -300,3 +316,20 @@ def test_calib_board_key_misspelt_is_named(tmp_path):
                                          r"\(did you mean 'border_mm'\?\)"):
         cs = load_captures(tmp_path)
     assert cs.board.border_m == 0.0
+
+
+# -- the reconstruction's settings ---------------------------------------------------------------
+
+@pytest.mark.parametrize("change, message", [
+    (dict(densify_method="nearest"), r"ReconstructConfig\.densify_method: must be None or one of guided"),
+    (dict(identify=None), r"ReconstructConfig\.identify: must be an IdentifyConfig, got None"),
+])
+def test_reconstruct_refuses_settings_before_writing_a_frame(base, tmp_path, change, message):
+    """An unknown interpolator failed at the first VIS frame, with IR frames already written;
+    identify=None was a TypeError traceback."""
+    from irdepth.pipeline import ReconstructConfig, reconstruct
+
+    out = OutputWriter(tmp_path / "o")
+    with pytest.raises(InputError, match=message):
+        reconstruct(Recording(base[0]), out, config=ReconstructConfig(**change))
+    assert not any((tmp_path / "o" / "ir_lines").iterdir())
