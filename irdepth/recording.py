@@ -421,6 +421,9 @@ class Recording:
             raise InputError(f"{self.path}: an unfinished recording (a writer keeps the .partial "
                              f"name until it closes cleanly); rename it to use what it holds")
         self.notes: list[str] = []
+        if rig is not None and not isinstance(rig, Rig):
+            raise InputError(f"{self.path}: rig must be a Rig (load_rig(path) reads a rig.toml), "
+                             f"got {type(rig).__name__}")
         self.rig = rig if rig is not None else load_rig(self.path / "rig.toml")
         self._ir = self._vis = None
         if ir_white_level is not None and (isinstance(ir_white_level, bool) or not isinstance(

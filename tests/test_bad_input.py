@@ -333,3 +333,29 @@ def test_reconstruct_refuses_settings_before_writing_a_frame(base, tmp_path, cha
     with pytest.raises(InputError, match=message):
         reconstruct(Recording(base[0]), out, config=ReconstructConfig(**change))
     assert not any((tmp_path / "o" / "ir_lines").iterdir())
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--seconds", "0"], r"--seconds: must be a positive number, got 0\.0"),
+    (["--scene", "nosuch"], r"--scene: unknown scene 'nosuch'"),
+    (["--width", "10", "--height", "10"], r"--width/--height: 10x10 is outside 32x24"),
+])
+def test_demo_refuses_impossible_options(tmp_path, capsys, args, message):
+    """Seconds and scene were ValueError tracebacks; 10×10 (refused by simulate) ran."""
+    rc, last = _cli(capsys, "demo", "-o", tmp_path / "d", "--seconds", "0.1", "--width", "160",
+                    "--height", "120", *args)
+    assert rc == 2 and re.search(message, last), last
+    assert not (tmp_path / "d").exists()
+
+
+def test_recording_given_a_rig_path_instead_of_a_rig_says_so(base):
+    """Recording(rec, rig="rig.toml") was an AttributeError deep in the reader."""
+    with pytest.raises(InputError, match=r"rig must be a Rig \(load_rig\(path\) reads a rig\.toml\), got str"):
+        Recording(base[0], rig=str(base[0] / "rig.toml"))
+
+
+def test_simulate_error_has_a_line_of_its_own(base, capsys):
+    """The progress bar was left open, and the error was printed at the end of its line."""
+    assert main(["simulate", "--frames", "3", "--width", "160", "--height", "120", "-o", str(base[0])]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"(^|\n)irdepth simulate: error: .*rec: output folder exists and is not empty", err), err

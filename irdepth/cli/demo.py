@@ -22,6 +22,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    import math
     import shutil
 
     from irdepth.cli.eval import run_eval
@@ -31,12 +32,24 @@ def run(args) -> int:
     from irdepth.rig import default_rig
     from irdepth.sim.simulate import simulate
 
+    from irdepth.cli.simulate import MAX_SIZE_PX
+    from irdepth.errors import InputError
+    from irdepth.sim.scene import SCENES
+
+    # The checks `irdepth simulate` makes, before anything is written.
+    if args.scene not in SCENES:
+        raise InputError(f"--scene: unknown scene {args.scene!r}; known: {', '.join(SCENES)}")
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise InputError(f"--seconds: must be a positive number, got {args.seconds}")
+    if not (32 <= args.width <= MAX_SIZE_PX and 24 <= args.height <= MAX_SIZE_PX):
+        raise InputError(f"--width/--height: {args.width}x{args.height} is outside 32x24 .. "
+                         f"{MAX_SIZE_PX}x{MAX_SIZE_PX}")
     work = Path(args.output)
     rec_dir, out_dir = work / "recording", work / "reconstruction"
+    if work.exists() and not work.is_dir():
+        raise InputError(f"{work}: exists and is not a folder; choose another with -o")
     if work.exists() and any(work.iterdir()):
         if not (rec_dir.exists() or out_dir.exists()):
-            from irdepth.errors import InputError
-
             raise InputError(f"{work}: exists, is not empty and is not a demo folder; choose another with -o")
         shutil.rmtree(work)
     work.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,7 @@ given seed whatever the order of rendering.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import json
 import time
@@ -98,7 +99,9 @@ def simulate(out: str | Path, *, scene: str = "walk", seconds: float = 4.0, rig:
         from tqdm import tqdm
 
         bar = tqdm(total=n_ir, unit="IR frame", desc=f"simulate {scene}")
-    with RecordingWriter(out, rig, overwrite=overwrite) as w:
+    # The bar is closed (its line ended) before an error leaves, so the message has a line of its own.
+    with bar if bar is not None else contextlib.nullcontext(), \
+            RecordingWriter(out, rig, overwrite=overwrite) as w:
         # Background: the empty scene, laser at several sweep positions. Which VIS pixels the
         # lamp lights in the empty scene tells the subject's cast shadow apart from static ones.
         bg_lit = background.render_vis(0.0, _rng(seed, 3, 10**6)).lit
