@@ -359,3 +359,17 @@ def test_simulate_error_has_a_line_of_its_own(base, capsys):
     assert main(["simulate", "--frames", "3", "--width", "160", "--height", "120", "-o", str(base[0])]) == 2
     err = capsys.readouterr().err
     assert re.search(r"(^|\n)irdepth simulate: error: .*rec: output folder exists and is not empty", err), err
+
+
+def test_inspect_decode_finds_a_frame_whose_data_is_corrupt(rec, capsys):
+    """Bytes flipped inside a frame's compressed data pass the header checks: inspect said the
+    recording was fine, and only a reconstruction stopped at that frame."""
+    p = rec / "ir" / "000005.png"
+    b = bytearray(p.read_bytes())
+    i = b.index(b"IDAT") + 14
+    for k in range(i, len(b) - 40, 7):
+        b[k] ^= 0x5A
+    p.write_bytes(bytes(b))
+    assert _cli(capsys, "inspect", rec)[0] == 0  # headers only: whole
+    rc, last = _cli(capsys, "inspect", "--decode", rec)
+    assert rc == 2 and re.search(r"ir/000005\.png: corrupt or unreadable PNG \(decoding failed\)", last), last

@@ -15,7 +15,33 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "and rig.toml) and print a summary of it.")
     p.add_argument("rec", metavar="REC", help="the recording folder")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--decode", action="store_true",
+                   help="also decode every frame (IR, VIS, background, ground truth): finds a corrupt "
+                        "PNG or video frame that the headers alone do not show")
     return p
+
+
+def decode_all(rec: Recording) -> int:
+    """Decode every frame of an opened recording; the number decoded. Raises the reader's
+    InputError (naming the file) at the first frame that does not decode."""
+    n = 0
+    for _ in rec.iter_ir():
+        n += 1
+    for _ in rec.iter_vis():
+        n += 1
+    n += len(rec.background_ir()) + len(rec.background_vis())
+    for part, count in (("ir_depth", rec.n_ir), ("ir_mask", rec.n_ir),
+                        ("vis_depth", rec.n_vis_stored), ("vis_mask", rec.n_vis_stored)):
+        if part in rec.gt_parts:
+            read = getattr(rec, "gt_" + part.replace("_depth", "_depth_m"))
+            for i in range(count):
+                read(i)
+                n += 1
+    for part, count in (("ir_laser", rec.n_ir), ("ir_stripe_lit", rec.n_ir),
+                        ("vis_shadow", rec.n_vis_stored)):
+        for i in range(count):
+            n += rec.gt_extra_mask(part, i, required=False) is not None
+    return n
 
 
 def _fmt(v: float | None, spec: str = ".4g") -> str:
@@ -60,5 +86,10 @@ def run(args: argparse.Namespace) -> int:
         warnings.simplefilter("ignore", RecordingWarning)
         with Recording(args.rec) as rec:
             d = rec.describe()
-    print(json.dumps(d, indent=2) if args.json else format_summary(d))
+            if args.decode:
+                d["decoded_frames"] = decode_all(rec)
+    text = json.dumps(d, indent=2) if args.json else format_summary(d)
+    if "decoded_frames" in d and not args.json:
+        text += f"\ndecoded     all {d['decoded_frames']} frames"
+    print(text)
     return 0
