@@ -123,7 +123,8 @@ class OutputWriter:
                 if d.is_dir():
                     for f in d.iterdir():
                         f.unlink()
-            for f in ("summary.json", "preview.mp4", "preview.png"):
+            for f in ("summary.json", "preview.mp4", "preview.png",
+                      "eval/metrics.json", "eval/report.html"):  # an old report is not of these outputs
                 (self.out / f).unlink(missing_ok=True)
         try:
             for sub in ("depth", "ir_lines", "lines", "vis_mask"):

@@ -373,3 +373,18 @@ def test_inspect_decode_finds_a_frame_whose_data_is_corrupt(rec, capsys):
     assert _cli(capsys, "inspect", rec)[0] == 0  # headers only: whole
     rc, last = _cli(capsys, "inspect", "--decode", rec)
     assert rc == 2 and re.search(r"ir/000005\.png: corrupt or unreadable PNG \(decoding failed\)", last), last
+
+
+def test_no_stale_report_after_a_new_reconstruction_or_a_failed_eval(base, rec, out, tmp_path, capsys):
+    """reconstruct --overwrite kept OUT/eval/report.html and metrics.json of the outputs it
+    replaced; an eval that failed half-way kept the previous run's."""
+    assert _cli(capsys, "eval", out, base[0])[0] == 0
+    assert (out / "eval" / "report.html").is_file()
+    OutputWriter(out, overwrite=True)
+    assert not (out / "eval" / "report.html").exists() and not (out / "eval" / "metrics.json").exists()
+    ev = tmp_path / "ev"
+    assert _cli(capsys, "eval", base[1], rec, "-o", ev)[0] == 0
+    _truncate(rec / "gt" / "ir_laser" / "000007.png")  # met half-way through the evaluation
+    rc, last = _cli(capsys, "eval", base[1], rec, "-o", ev)
+    assert rc == 2 and re.search(r"ir_laser/000007\.png: truncated PNG", last), last
+    assert not (ev / "report.html").exists() and not (ev / "metrics.json").exists()
