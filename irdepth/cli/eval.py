@@ -34,7 +34,8 @@ def run_eval(reconstruction, recording, output=None):
         raise InputError(f"{recon.out}: holds no ir_lines/ or depth/ frames; nothing to evaluate")
     rec = Recording(recording)
     for f in ("metrics.json", "report.html"):  # an interrupted run must not leave the old ones
-        (out / f).unlink(missing_ok=True)
+        if out.is_dir():
+            (out / f).unlink(missing_ok=True)
     metrics = evaluate_sequence(recon, rec)
     report = write_report(metrics, recon, rec, out)
     return metrics, report
