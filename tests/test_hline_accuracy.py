@@ -16,22 +16,14 @@ import irdepth.evaluate as ev
 import irdepth.hline as hl
 from irdepth.errors import InputError
 from irdepth.hline import hline_candidates, hline_response, locate_hline
-from irdepth.recording import Recording
-from irdepth.rig import default_rig
-from irdepth.sim.simulate import simulate
 
 W, H = 320, 240
 
 
 @pytest.fixture(scope="module")
-def scenes(tmp_path_factory):
-    out = {}
-    for scene in ("objects", "walk"):
-        path = tmp_path_factory.mktemp("hline_acc") / scene
-        simulate(path, scene=scene, n_frames=12, rig=default_rig(W, H), seed=3)
-        rec = Recording(path)
-        out[scene] = (rec, [hline_candidates(rec.ir_frame(i)) for i in range(rec.n_ir)])
-    return out
+def scenes(hline_scenes):
+    """The shared small walk and objects captures (``conftest.hline_scenes``)."""
+    return hline_scenes
 
 
 def _figures(rec, cands, **kw):

@@ -161,18 +161,25 @@ def test_sweep_fit_refuses_noise():
     assert fit_sweep(t[:5], np.zeros(5), fy_px=290.0) is None
 
 
+def _hide_strip(rig, features, frames):
+    """The features with the silhouette over the reference strip's columns in ``frames`` (the
+    subject in front of the strip: no β measured there)."""
+    c0, c1 = rig.reference_strip.columns_px
+    out = []
+    for i, hl, vl, sil in features:
+        if i in frames:
+            sil = sil.copy()
+            sil[:, c0:c1 + 1] = True
+        out.append((i, hl, vl, sil))
+    return out
+
+
 def test_sweep_prediction_when_the_strip_is_hidden(objects, features):
     """Hide the strip (silhouette over its columns) for frames 16–21, after one sweep period
     seen: β is predicted, flagged, and within half a row; without sweep prediction those
     frames have no β."""
-    c0, c1 = objects.rig.reference_strip.columns_px
     hidden = range(16, 22)
-    feats = []
-    for i, hl, vl, sil in features:
-        if i in hidden:
-            sil = sil.copy()
-            sil[:, c0:c1 + 1] = True
-        feats.append((i, hl, vl, sil))
+    feats = _hide_strip(objects.rig, features, hidden)
     truth = objects.gt_hplane()
     fy = objects.rig.ir_camera.fy_px
     res = identify_sequence(objects.rig, feats, IdentifyConfig())
@@ -195,14 +202,7 @@ def test_offline_waits_for_the_sweep_when_the_strip_is_hidden_from_the_start(obj
     within half a row; their lines are identified as the other frames' are. Without the wait
     (0) they leave the window before any model fits, with no β. Live mode never waits.
     Measured (frames 0–5, degraded oracle features): identified 0.922 → 0.990, gross 0 → 0."""
-    c0, c1 = objects.rig.reference_strip.columns_px
-    hidden = range(0, 6)
-    feats = []
-    for i, hl, vl, sil in features:
-        if i in hidden:
-            sil = sil.copy()
-            sil[:, c0:c1 + 1] = True
-        feats.append((i, hl, vl, sil))
+    feats = _hide_strip(objects.rig, features, range(0, 6))
     truth = objects.gt_hplane()
     fy = objects.rig.ir_camera.fy_px
     res = identify_sequence(objects.rig, feats, IdentifyConfig())
