@@ -227,6 +227,8 @@ VARIANTS: dict[str, Variant] = {
     "period_24": Variant(simulate=("--stripe-period", "24")),
     "duty_0.35": Variant(simulate=("--stripe-duty", "0.35")),    # narrower bright stripes
     "duty_0.65": Variant(simulate=("--stripe-duty", "0.65")),
+    "duty_0.25": Variant(simulate=("--stripe-duty", "0.25")),
+    "duty_0.75": Variant(simulate=("--stripe-duty", "0.75")),
     "walk_duty_0.35": Variant(scene="walk", simulate=("--stripe-duty", "0.35")),
     "laser_5": Variant(simulate=("--laser-height", "5")),
     "laser_5_told": Variant(simulate=("--laser-height", "5"), reconstruct=("--laser-height", "5")),
