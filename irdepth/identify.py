@@ -1430,7 +1430,10 @@ class Identifier:
         self._learnt += 1
         d = np.asarray(left_alpha) - np.asarray(right_alpha)
         g = self.step_guess()
-        lim = 2.5 * g if np.isfinite(g) else np.inf
+        # Neighbours are less than a stripe period apart, whatever the two stripes' widths
+        # (2.5 steps before: a dark stripe three times a bright one's width was never learnt).
+        per = self.period_guess()
+        lim = per if np.isfinite(per) else (2.5 * g if np.isfinite(g) else np.inf)
         lo = 0.3 * g if np.isfinite(g) else 0.0
         for p in (1, -1):
             v = d[(np.asarray(left_pol) == p) & (d > lo) & (d < lim)]
@@ -1614,7 +1617,9 @@ class Identifier:
             # Steps from crossings next to each other along the H-line.
             o = good[np.argsort(ucol[good])]
             sp = self.spacing_px
-            gap_ok = np.diff(ucol[o]) <= 0.75 * sp if np.isfinite(sp) else np.ones(len(o) - 1, bool)
+            # Adjacent lines of opposite polarity lie less than a period apart, the next pair
+            # more than one (0.75 before: a dark stripe 0.75 of the period was never a pair).
+            gap_ok = np.diff(ucol[o]) <= sp if np.isfinite(sp) else np.ones(len(o) - 1, bool)
             adj = gap_ok & (f.l_label[o][1:] == f.l_label[o][:-1]) & (f.l_pol[o][1:] != f.l_pol[o][:-1])
             self._learn_steps(alpha[o][:-1][adj], alpha[o][1:][adj], f.l_pol[o][:-1][adj])
         if self.catalogue is not None and len(good):

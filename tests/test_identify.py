@@ -347,21 +347,24 @@ def test_catalogue_with_bright_and_dark_stripes_of_unequal_width(duty):
     assert old.lattice[1] is None and old.lattice[-1] is None
 
 
-def test_counting_extrapolates_across_stripes_of_unequal_width(tmp_path):
-    """Line counting's rule (b) compares the line's gap with its neighbours' gap scaled by the
-    ratio of the bright and the dark step: on a capture whose bright stripes are 0.35 of the
-    period (degraded oracle features, 320×240) the identification keeps its gross fraction at 0
-    and identifies at least 0.93 (measured 0.944; 0.895 with the gaps compared unscaled and the
-    catalogue's period guessed as twice the smaller step, as for equal stripes)."""
+@pytest.mark.parametrize(("duty", "least"), [(0.35, 0.93), (0.25, 0.92)])
+def test_counting_extrapolates_across_stripes_of_unequal_width(tmp_path, duty, least):
+    """Captures whose bright stripes are 0.35 / 0.25 of the period (degraded oracle features,
+    320×240): the identification keeps its gross fraction at 0 and identifies at least 0.93 /
+    0.92 (measured 0.944 / 0.930). Line counting's rule (b) compares the line's gap with its
+    neighbours' gap scaled by the ratio of the bright and the dark step (0.35: 0.895 with the
+    gaps compared unscaled and the catalogue's period guessed as twice the smaller step); the
+    steps are learnt from neighbours less than a period apart (0.25: 0.911 with neighbours at
+    most 0.75 period or 2.5 smaller steps apart, which left the dark stripe's step unlearnt)."""
     from irdepth.sim.render import SimParams
 
     path = tmp_path / "duty"
     simulate(path, scene="objects", n_frames=N_FRAMES, rig=default_rig(W, H), seed=3,
-             overwrite=True, params=SimParams(stripe_duty=0.35))
+             overwrite=True, params=SimParams(stripe_duty=duty))
     rec = Recording(path)
     res = identify_sequence(rec.rig, _features(rec, NOISE), IdentifyConfig())
     m = _line_metrics(rec, res)
-    assert m["identified_fraction"] >= 0.93
+    assert m["identified_fraction"] >= least
     assert m["gross_fraction"] <= GOAL_GROSS
 
 
