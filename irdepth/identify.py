@@ -140,8 +140,11 @@ class IdentifyConfig:
     window has no measured β (the subject hides the reference strip), hold up to this many
     frames more than ``lag`` before emitting, so that the model, once it fits, also predicts β
     for the first frames (it needs about one and a half sweep periods of measured β). None: two
-    sweep periods, 2 ceil(ir_fps / sweep_hz); 0: never wait. Ignored when causal or without
-    ``sweep_prediction``; bounded, so memory stays bounded. Measured end to end (640×480,
+    sweep periods, 2 ceil(ir_fps / sweep_hz), with the default lag, and no wait with an explicit
+    ``lag_frames`` (a latency asked for; with lag 1 a wait also raised the walk's gross fraction
+    1.7 → 2.9 %: the frames held back were solved once, in one window, instead of once per
+    push); 0: never wait. Ignored when causal or without ``sweep_prediction``; bounded, so
+    memory stays bounded. Measured end to end (640×480,
     ``irdepth reconstruct`` + ``evaluate_sequence``; 0 → default): the occlude capture
     reconstructed from IR frame 18 on, the strip hidden until frame ~48, dense p90 250 → 21 mm,
     identified 0.774 → 0.937, gross 10.5 → 2.3 % (from frame 24: 363 → 30 mm, 20.4 → 2.9 %);
@@ -1345,9 +1348,10 @@ class Identifier:
                               else int(config.motion_causal_warmup))
         if config.causal or not config.sweep_prediction:
             self.sweep_wait = 0
-        else:
-            self.sweep_wait = (2 * sweep_frames if config.sweep_wait_frames is None
-                               else int(config.sweep_wait_frames))
+        elif config.sweep_wait_frames is not None:
+            self.sweep_wait = int(config.sweep_wait_frames)
+        else:   # an explicit lag is a latency asked for: no waiting beyond it
+            self.sweep_wait = 2 * sweep_frames if config.lag_frames is None else 0
         self._n_pushed = 0
         self._n_emitted = 0
         self.window: deque[_Frame] = deque()

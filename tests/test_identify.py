@@ -200,7 +200,8 @@ def test_offline_waits_for_the_sweep_when_the_strip_is_hidden_from_the_start(obj
     """Hide the strip for frames 0–5, the capture's start: offline, the identifier holds the
     first frames until the sweep fits (``sweep_wait_frames``), and β is predicted for them too,
     within half a row; their lines are identified as the other frames' are. Without the wait
-    (0) they leave the window before any model fits, with no β. Live mode never waits.
+    (0) they leave the window before any model fits, with no β. Live mode never waits, nor
+    does an explicit lag.
     Measured (frames 0–5, degraded oracle features): identified 0.922 → 0.990, gross 0 → 0."""
     feats = _hide_strip(objects.rig, features, range(0, 6))
     truth = objects.gt_hplane()
@@ -220,8 +221,9 @@ def test_offline_waits_for_the_sweep_when_the_strip_is_hidden_from_the_start(obj
     assert m_wait["identified_fraction"] >= GOAL_IDENT_OFFLINE
     assert m_wait["gross_fraction"] <= GOAL_GROSS
     assert m_wait["identified_fraction"] > m_no["identified_fraction"] + 0.02
-    ident = Identifier(objects.rig, IdentifyConfig(causal=True))
-    assert ident.sweep_wait == 0
+    assert Identifier(objects.rig, IdentifyConfig(causal=True)).sweep_wait == 0
+    assert Identifier(objects.rig, IdentifyConfig(lag_frames=2)).sweep_wait == 0  # asked latency
+    assert Identifier(objects.rig, IdentifyConfig()).sweep_wait == 30             # two periods
     for name, v in (("sweep_wait_frames", -1), ("sweep_wait_frames", 2.5)):
         with pytest.raises(InputError, match=name):
             IdentifyConfig(**{name: v})
