@@ -58,7 +58,8 @@ filters with the same compiled kernels — the two paths give the same segments)
    straight line through the ``plateau_samples`` (3) pixels of the bright side that begin
    ``plateau_z`` (1.5) edge widths from the edge (the width σ of the Gaussian through the
    frame's |gradient| there, at least ``plateau_min_sigma_px``) and end before the next
-   strong edge of the other polarity, half a period out at most, and at least
+   strong edge of the other polarity, a bright stripe's width out at most (half a period
+   when the stripes are equally wide; ``stripe_duty``), and at least
    ``plateau_margin_px`` (2) inside the silhouette (whose outline can lie a pixel or two
    beyond the subject's, on the wall, whose stripes then made the plateau); the frame is
    normalised by that
@@ -187,6 +188,7 @@ from irdepth.hline import HEIGHT_PX, band_gap_px, band_mask, check_mask, to_floa
 from irdepth.types import HLine, VLines
 
 __all__ = ["edge_pixels", "stripe_envelopes", "link_edges", "detect_vlines", "pattern_support",
+           "stripe_duty",
            "SUBPIXEL_METHODS", "ENVELOPE_GUARD_RULES"]
 
 _ROWS_121 = np.array([[0.25], [0.5], [0.25]], np.float32)
@@ -367,7 +369,7 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
                 plateau_fit: bool = True, plateau_min_slope: float = PLATEAU_MIN_SLOPE,
                 plateau_z: float = 1.5, plateau_samples: int = 3,
                 plateau_max_move_px: float = 1.5, plateau_min_sigma_px: float = 0.9,
-                plateau_margin_px: float = 2.0):
+                plateau_margin_px: float = 2.0, stripe_duty: float | None = None):
     """Edge pixels of one frame: thinned horizontal-gradient maxima with sub-pixel column.
 
     Parameters
@@ -418,6 +420,11 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     plateau_margin_px : float, keyword-only
         Least distance of the plateau's pixels from the outside of ``silhouette``, pixels
         (default 2: the silhouette's outline can lie a pixel or two beyond the subject's).
+    stripe_duty : float, optional, keyword-only
+        Bright share of the stripe period: the plateau lies at most a bright stripe's width,
+        ``stripe_duty`` · ``period_px``, beyond the edge. None (the default): measured
+        (:func:`stripe_duty`) from the edge pixels inside ``silhouette`` before the refit, 0.5
+        if they hold too few triples.
 
     Returns
     -------
@@ -443,6 +450,7 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
                          plateau_max_move_px, plateau_min_sigma_px, plateau_margin_px)
     if (normalize or plat is not None) and not (math.isfinite(period_px) and period_px >= 2):
         raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
+    duty = _check_duty(stripe_duty)
     # Horizontal gradient: [1, 2, 1]/4 across rows, then the difference of neighbouring columns,
     # which sits between them (column c + ½). Its support is two columns, not three as a
     # central difference's: an edge next to the subject's outline is less pulled by it.
@@ -533,8 +541,10 @@ def edge_pixels(frame, *, threshold: float = EDGE_THRESHOLD, subpixel: str = "ga
     if plat is not None and len(r):
         # Step 3b, on the pixels that the silhouette keeps (their rounded column inside it).
         use = m[r, np.clip(np.rint(col).astype(np.int64), 0, W - 1)] > 0
-        col, keep = _plateau_fit(sm, D, m, r, col, pol, st, use, period_px, plat,
-                                 subpixel == "gaussian")
+        if duty is None:
+            duty = _duty_of(None, *_row_major(r[use], col[use], pol[use], st[use]), period_px)
+        col, keep = _plateau_fit(sm, D, m, r, col, pol, st, use, duty * float(period_px),
+                                 plat, subpixel == "gaussian")
         r, col, pol, st = _row_major(r[keep], col[keep], pol[keep], st[keep])
     return r.astype(np.int32), col, pol, st
 
@@ -701,9 +711,10 @@ def _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
             float(plateau_max_move_px), 0.5, float(plateau_margin_px))
 
 
-def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, period_px, args, gaussian):
+def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, reach_px, args, gaussian):
     """:func:`_plateau_kernel` on pixels in any order: (the new columns, which pixels to keep)
-    in their order. Of two ``use`` pixels of one polarity in a row that the refit brings
+    in their order; the plateau lies at most ``reach_px`` (the bright stripe's width) beyond
+    the edge. Of two ``use`` pixels of one polarity in a row that the refit brings
     within ``_SAME_EDGE_PX`` of each other, the weaker is dropped (both kept if equally
     strong, so that the rule is the same in the mirror image)."""
     if args is None or len(r) == 0:
@@ -721,7 +732,7 @@ def _plateau_fit(sm, dark, inside_u8, r, c, p, st, use, period_px, args, gaussia
         deep = (cv2.distanceTransform(inside_u8, cv2.DIST_L2, 3) >= margin).view(np.uint8)
     new, keep = _plateau_kernel(sm, dark, deep, r[o], c[o], np.asarray(p, np.int64)[o],
                                 np.asarray(st, np.float64)[o], np.asarray(use, np.bool_)[o],
-                                0.5 * float(period_px), z, ns, smin, smax, kmin, move, rel,
+                                float(reach_px), z, ns, smin, smax, kmin, move, rel,
                                 ENVELOPE_FLOOR_DN, gaussian, _SAME_EDGE_PX)
     if ordered:
         return new, keep
@@ -1192,7 +1203,8 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
                min_pattern_support: float = 0.2, pattern_tol: float = 0.15,
                pattern_ratio: float = 0.7, pattern_max_gap: float = 1.0,
                period_px: float | None = None, crowded_gap: float = 0.3125,
-               crowded_max_px: int | None = None) -> VLines:
+               crowded_max_px: int | None = None,
+               stripe_duty: float | None = None) -> VLines:
     """Link edge pixels row to row into V-line segments of one polarity, then split them.
 
     Parameters
@@ -1264,7 +1276,8 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
         half as many rows (default 16: a stripe period).
     min_pattern_support : float, keyword-only
         Least fraction of a segment's pixels that sit in the stripe pattern — an edge of the
-        other polarity next to it in the row half a period away, or two evenly spaced ones
+        other polarity next to it in the row a stripe's width away (half a period when bright
+        and dark stripes are equally wide; ``stripe_duty``), or two evenly spaced ones
         (:func:`_pattern_support`, applied after the other filters); segments with less are
         dropped (default 0.2; 0 = keep all). They are the subject's outline, occluding
         contours and shadow borders: on the ``walk`` scene (2 s, 640×480, every other frame)
@@ -1274,7 +1287,8 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
         of them and 0.15 % of the pixels on a true edge (objects: 7.1 % false, 40 % of them
         dropped, 0.25 % of the true ones).
     pattern_tol : float, keyword-only
-        Tolerance of the half-period spacing, in periods (default 0.15: 0.35–0.65 periods).
+        Tolerance of that spacing, in periods of a pattern of equal stripes (default 0.15:
+        0.35–0.65 periods; the stripe's width w within 0.7–1.3 w whatever the duty).
     pattern_ratio : float, keyword-only
         Least ratio (smaller / larger) of the two spacings of three evenly spaced alternating
         edges (default 0.7).
@@ -1302,7 +1316,15 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
         The price is in the detector's own figures (``bench/bench_features.py --rec``, the 2 s
         walk, 640×480): recall of true stripe-edge pixels 0.922 → 0.910 (0.62 of the 1.2
         points lost lie within 3 px of a depth step, beside the contour), found pixels on no
-        true edge 21.5 → 16.9 %.
+        true edge 21.5 → 16.9 %. The spacings are scaled as in the pattern test
+        (:func:`crowding_px`, ``stripe_duty``): next to a 4 px bright stripe of a 16 px period
+        every short segment was "crowded", and 0.5 − 0.6 of the true edge pixels of the
+        screen of bright share 0.25 (0.75) were lost to the two filters.
+    stripe_duty : float, optional, keyword-only
+        Bright share of the stripe period, for the pattern test and the crowded-segment
+        filter: a bright stripe is ``stripe_duty`` · ``period_px`` wide, a dark one the rest.
+        None (the default): measured from the edge pixels (inside ``inside``) by
+        :func:`stripe_duty`; 0.5 where they hold too few triples.
 
     Returns
     -------
@@ -1348,10 +1370,15 @@ def link_edges(rows, cols_px, polarity, shape, *, strength=None, inside=None, ba
     per = strength_window_px if period_px is None else period_px
     pat = _pattern_args(min_pattern_support, per, pattern_tol, pattern_ratio, pattern_max_gap)
     crowd = _crowded_args(crowded_gap, crowded_max_px, per, H)
+    duty = _check_duty(stripe_duty)
+    if (pat is not None or crowd[1] > 0) and duty is None:
+        duty = _duty_of(None, r, c, p, None if strength is None else st, float(per))
     vl = _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_rows,
                band_gap_rows, max_strength_ratio if strength is not None else 0.0,
-               min_length_px, split=sp, weak=weak, pattern=pat)
-    return drop_crowded(vl, max_gap_px=crowd[0], max_length_px=crowd[1])
+               min_length_px, split=sp, weak=weak,
+               pattern=None if pat is None else pat + (duty,))
+    return drop_crowded(vl, max_gap_px=crowd[0], max_length_px=crowd[1],
+                        stripe_duty=DEFAULT_DUTY if duty is None else duty)
 
 
 def _check_link_params(link_px, start_link_px, max_slope, max_gap_rows, band_gap_rows,
@@ -1437,6 +1464,122 @@ def _segment_median_ratio(a, b, seg):
     return out
 
 
+DUTY_MIN_RATIO = 0.5
+"""Default least ratio (weakest / strongest) of the three edge pixels of a triple that
+:func:`stripe_duty` measures."""
+DUTY_MIN_TRIPLES = 150
+"""Default least number of triples for :func:`stripe_duty` to give a figure (the 320×240
+``walk`` frames hold 60–100, and their figures scatter over 0.37–0.50 at a true 0.5; the
+320×240 objects 200–265, within 0.01 of the truth; 640×480 frames 200–1 400)."""
+DEFAULT_DUTY = 0.5
+"""Bright share of the period used where a frame holds too few triples to measure it."""
+
+
+def stripe_duty(rows, cols_px, polarity, strength=None, *, period_px: float = STRENGTH_WINDOW_PX,
+                min_ratio: float = DUTY_MIN_RATIO, min_triples: int = DUTY_MIN_TRIPLES) -> float:
+    """Bright share of the stripe period (the screen's duty cycle), measured from edge pixels.
+
+    A third party's screen need not have bright and dark stripes of equal width. Inside the
+    pattern a dark→bright edge (+1) has the bright stripe on its right, a bright→dark one (−1)
+    on its left; so of an edge pixel whose left and right neighbours in the row have the other
+    polarity, the spacing on its bright side over the sum of the two spacings is the bright
+    share of the period — the same however the surface's slant stretches the pattern, and in
+    the mirror image. The figure is the median of that share over such triples whose two
+    spacings add up to 0.8–1.25 periods and whose weakest pixel has at least ``min_ratio`` of the
+    strongest's strength (a weak edge inside a wide stripe — noise, texture, shading — splits
+    it: on the simulator's duty-0.75 objects the median without that test is 0.64, with it
+    0.746; duty 0.25 and 0.5: 0.249, 0.499; the walk at 0.5: 0.49–0.50 per 640×480 frame).
+
+    Parameters
+    ----------
+    rows, cols_px, polarity : ndarray (N,)
+        Edge pixels of one frame (as from :func:`edge_pixels`), any order.
+    strength : ndarray (N,), optional
+        Their |gradient|; None: the strength test is left out.
+    period_px : float, keyword-only
+        Stripe period, pixels (default 16).
+    min_ratio : float, keyword-only
+        Least weakest / strongest strength of a triple (default 0.5).
+    min_triples : int, keyword-only
+        Fewest triples for a figure (default 150).
+
+    Returns
+    -------
+    float
+        The bright share in (0, 1), clipped to 0.05–0.95; NaN with fewer than ``min_triples``
+        triples.
+
+    Raises
+    ------
+    InputError
+        Arrays of different lengths or bad parameters.
+    """
+    r = np.asarray(rows, np.int64).ravel()
+    c = np.asarray(cols_px, np.float64).ravel()
+    p = np.asarray(polarity, np.int8).ravel()
+    st = None if strength is None else np.asarray(strength, np.float64).ravel()
+    if not (len(r) == len(c) == len(p) and (st is None or len(st) == len(r))):
+        raise InputError("stripe_duty: rows, cols_px, polarity and strength differ in length")
+    per = float(period_px)
+    if not (math.isfinite(per) and per >= 2):
+        raise InputError(f"period_px must be a number >= 2, got {period_px!r}")
+    if not (math.isfinite(float(min_ratio)) and 0 <= min_ratio <= 1):
+        raise InputError(f"min_ratio must be in [0, 1], got {min_ratio!r}")
+    if int(min_triples) != min_triples or min_triples < 1:
+        raise InputError(f"min_triples must be a whole number >= 1, got {min_triples!r}")
+    o = np.lexsort((c, r))
+    return _measure_duty(r[o], c[o], p[o], None if st is None else st[o], per,
+                         float(min_ratio), int(min_triples))
+
+
+def _measure_duty(r, c, p, st, period_px, min_ratio=DUTY_MIN_RATIO,
+                  min_triples=DUTY_MIN_TRIPLES) -> float:
+    """:func:`stripe_duty` of pixels sorted by row, then column (NaN: too few triples)."""
+    if len(r) < 3:
+        return float("nan")
+    g = np.diff(c)
+    alt = (r[1:] == r[:-1]) & (p[1:] != p[:-1])
+    gl, gr = g[:-1], g[1:]
+    ok = alt[:-1] & alt[1:]
+    tot = gl + gr
+    ok &= (tot >= 0.8 * period_px) & (tot <= 1.25 * period_px)
+    if st is not None and min_ratio > 0:
+        a, b, d = st[:-2], st[1:-1], st[2:]
+        ok &= np.minimum(np.minimum(a, b), d) >= min_ratio * np.maximum(np.maximum(a, b), d)
+    if int(ok.sum()) < min_triples:
+        return float("nan")
+    bright = np.where(p[1:-1] > 0, gr, gl)[ok]
+    return float(np.clip(np.median(bright / tot[ok]), 0.05, 0.95))
+
+
+def _check_duty(stripe_duty) -> float | None:
+    """A given bright share checked (None: to be measured)."""
+    if stripe_duty is None:
+        return None
+    v = float(stripe_duty)
+    if not (math.isfinite(v) and 0.05 <= v <= 0.95):
+        raise InputError(f"stripe_duty must be a number in [0.05, 0.95] or None, "
+                         f"got {stripe_duty!r}")
+    return v
+
+
+def _duty_of(duty, r, c, p, st, period_px) -> float:
+    """The given bright share, else the one measured from the pixels (row-major), else
+    :data:`DEFAULT_DUTY`."""
+    if duty is not None:
+        return duty
+    d = _measure_duty(r, c, p, st, float(period_px))
+    return DEFAULT_DUTY if not math.isfinite(d) else d
+
+
+def _gap_scale(pl, pr, duty):
+    """Factor that takes the spacing of row neighbours of polarities ``pl`` (left) and ``pr``
+    (right) to the spacing it would have between stripes of equal width: a bright stripe
+    (+1 then −1) of ``duty`` periods and a dark one of 1 − ``duty`` periods both become half a
+    period; neighbours of one polarity are left as they are."""
+    return np.where(pl == pr, 1.0, np.where(pl > 0, 0.5 / duty, 0.5 / (1.0 - duty)))
+
+
 def _pattern_args(min_pattern_support, period_px, pattern_tol, pattern_ratio, pattern_max_gap):
     """Checked parameters of the pattern-support filter (None: off)."""
     v, per, tol = float(min_pattern_support), float(period_px), float(pattern_tol)
@@ -1456,7 +1599,7 @@ def _pattern_args(min_pattern_support, period_px, pattern_tol, pattern_ratio, pa
 
 def pattern_support(vlines: VLines, *, period_px: float = STRENGTH_WINDOW_PX,
                     pattern_tol: float = 0.15, pattern_ratio: float = 0.7,
-                    pattern_max_gap: float = 1.0) -> np.ndarray:
+                    pattern_max_gap: float = 1.0, stripe_duty: float | None = None) -> np.ndarray:
     """Fraction of each segment's pixels that sit in the stripe pattern (the test of
     ``detect_vlines(min_pattern_support=...)``, :func:`_pattern_support`), for segments detected
     with ``min_pattern_support=0`` that are to be kept but marked (e.g. never identified, yet
@@ -1468,6 +1611,9 @@ def pattern_support(vlines: VLines, *, period_px: float = STRENGTH_WINDOW_PX,
         All the segments of one frame (the neighbours in each row are read from them).
     period_px, pattern_tol, pattern_ratio, pattern_max_gap : keyword-only
         See :func:`link_edges` (defaults 16 px, 0.15, 0.7, 1).
+    stripe_duty : float, optional, keyword-only
+        Bright share of the period; None (the default): :func:`stripe_duty` of the segments'
+        pixels (without the strength test), 0.5 if they hold too few triples.
 
     Returns
     -------
@@ -1480,28 +1626,40 @@ def pattern_support(vlines: VLines, *, period_px: float = STRENGTH_WINDOW_PX,
         Bad parameters.
     """
     pat = _pattern_args(1.0, period_px, pattern_tol, pattern_ratio, pattern_max_gap)
+    duty = _check_duty(stripe_duty)
     if vlines.n_segments == 0:
         return np.zeros(0, np.float64)
-    return _pattern_support(np.asarray(vlines.row, np.int64), np.asarray(vlines.col_px, np.float64),
-                            np.asarray(vlines.polarity, np.int8)[vlines.segment_of_pixel],
-                            vlines.segment_of_pixel, *pat[1:])
+    r = np.asarray(vlines.row, np.int64)
+    c = np.asarray(vlines.col_px, np.float64)
+    p = np.asarray(vlines.polarity, np.int8)[vlines.segment_of_pixel]
+    if duty is None:
+        o = np.lexsort((c, r))
+        duty = _duty_of(None, r[o], c[o], p[o], None, pat[1])
+    return _pattern_support(r, c, p, vlines.segment_of_pixel, *pat[1:], duty)
 
 
-def _pattern_support(r, c, p, seg, period_px, tol, ratio, max_gap):
+def _pattern_support(r, c, p, seg, period_px, tol, ratio, max_gap, duty=0.5):
     """Fraction of each segment's pixels that sit in the stripe pattern (pixels grouped by
     segment, ``seg`` numbered 0..S−1).
 
-    Inside the pattern, dark→bright and bright→dark edges alternate along the row, half a
-    period apart where the surface faces the camera, closer or further apart on a slanted
-    surface but evenly spaced over a few edges. A line pixel is in the pattern when, with the
-    line pixels of the same row sorted by column,
+    Inside the pattern, dark→bright and bright→dark edges alternate along the row, a bright
+    stripe's width (``duty`` periods: a +1 edge, then a −1 one) or a dark stripe's (1 −
+    ``duty``: −1, then +1) apart where the surface faces the camera, closer or further apart
+    on a slanted surface but in that proportion over a few edges. Each spacing of alternating
+    neighbours is first scaled to what it would be between stripes of equal width
+    (:func:`_gap_scale`: by 0.5 / ``duty`` across a bright stripe, 0.5 / (1 − ``duty``)
+    across a dark one; at duty 0.5 nothing changes). A line pixel is in the pattern when,
+    with the line pixels of the same row sorted by column,
 
-    * its left or right neighbour has the other polarity and lies (0.5 ± ``tol``) ·
-      ``period_px`` away, or
-    * it is one of three neighbours in a row with alternating polarity whose two spacings
-      differ by less than the factor ``ratio`` (smaller / larger) and are at most
+    * its left or right neighbour has the other polarity and lies, scaled, (0.5 ± ``tol``) ·
+      ``period_px`` away (the stripe's width within ±2 ``tol`` of itself), or
+    * it is one of three neighbours in a row with alternating polarity whose two scaled
+      spacings differ by less than the factor ``ratio`` (smaller / larger) and are at most
       ``max_gap`` · ``period_px``: the pattern compressed or stretched by the surface's slant,
       and the last edges before the pattern ends.
+
+    (With the half-period spacing of equal stripes, the screen of bright share 0.25 on the
+    simulator's objects kept 0.25 of the true edge pixels, 0.95 without the filter.)
 
     The subject's outline, an occluding contour (the pattern's phase jumps there: the spacing
     to the neighbour on one side is not that of the pattern) and the border of a cast shadow
@@ -1511,7 +1669,7 @@ def _pattern_support(r, c, p, seg, period_px, tol, ratio, max_gap):
     n = len(r)
     o = np.lexsort((c, r))
     rs, cs, ps = r[o], c[o], p[o]
-    g = np.diff(cs)
+    g = np.diff(cs) * _gap_scale(ps[:-1], ps[1:], duty)
     alt = (rs[1:] == rs[:-1]) & (ps[1:] != ps[:-1])  # neighbours in the row, other polarity
     ok = np.zeros(n, bool)
     half = alt & (np.abs(g - 0.5 * period_px) < tol * period_px)
@@ -1538,7 +1696,8 @@ def _link(r, c, p, st, ins, bnd, H, link_px, start_link_px, max_slope, max_gap_r
 
     ``split``: the :func:`_split_kernel` arguments and ``min_piece_px`` (None: no split);
     ``weak``: (min_relative_strength, strength_window_px) or None; ``pattern``:
-    (min_pattern_support, period_px, pattern_tol) or None (:func:`_pattern_support`).
+    (min_pattern_support, period_px, pattern_tol, pattern_ratio, pattern_max_gap, stripe_duty)
+    or None (:func:`_pattern_support`).
     """
     if len(r) == 0:
         return VLines.empty()
@@ -1603,7 +1762,8 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
                   plateau_z: float = 1.5, plateau_samples: int = 3,
                   plateau_max_move_px: float = 1.5,
                   plateau_min_sigma_px: float = 0.9,
-                  plateau_margin_px: float = 2.0) -> VLines:
+                  plateau_margin_px: float = 2.0,
+                  stripe_duty: float | None = None) -> VLines:
     """V-line segments of one IR frame, clipped to its silhouette.
 
     Parameters
@@ -1620,7 +1780,7 @@ def detect_vlines(frame, silhouette=None, *, hline: HLine | None = None, thresho
     plateau_fit, plateau_min_slope, plateau_z, plateau_samples, plateau_max_move_px, \
 plateau_min_sigma_px, plateau_margin_px : keyword-only
         See :func:`edge_pixels` (defaults True, 0.05, 1.5, 3, 1.5 px, 0.9 px, 2 px); the
-        plateau ends at half of ``period_px``.
+        plateau ends a bright stripe's width (``stripe_duty`` · ``period_px``) out.
     period_px : float, optional, keyword-only
         Stripe period of the envelopes (:func:`stripe_envelopes`), pixels; None (the default):
         ``strength_window_px``, which is one stripe period too (the pipeline sets it from the
@@ -1631,6 +1791,11 @@ split_noise_z, max_strength_step, outline_px, min_piece_px, min_relative_strengt
 strength_window_px, min_pattern_support, pattern_tol, pattern_ratio, pattern_max_gap, \
 crowded_gap, crowded_max_px : keyword-only
         See :func:`link_edges`.
+    stripe_duty : float, optional, keyword-only
+        Bright share of the stripe period (the plateau's reach, the pattern test, the
+        crowded-segment filter); None (the default): measured by :func:`stripe_duty`, from the
+        edge pixels before the plateau fit for the one (as :func:`edge_pixels` does) and after
+        it for the others (as :func:`link_edges` does), 0.5 where too few triples.
     band_height_px : float, keyword-only
         Height of the band around ``hline``, pixels (default 7.5); ``band_gap_rows`` None
         (the default) is :func:`irdepth.hline.band_gap_px` of it (12 at 7.5 px).
@@ -1684,6 +1849,7 @@ crowded_gap, crowded_max_px : keyword-only
     crowd = _crowded_args(crowded_gap, crowded_max_px, per, H)
     plat = _plateau_args(plateau_fit, plateau_min_slope, plateau_z, plateau_samples,
                          plateau_max_move_px, plateau_min_sigma_px, plateau_margin_px)
+    duty = _check_duty(stripe_duty)
     if normalize or plat is not None:
         sm = cv2.filter2D(img, cv2.CV_32F, _ROWS_121, borderType=cv2.BORDER_REPLICATE)
         E, D, span = _envelopes(sm, ins, per)
@@ -1695,26 +1861,34 @@ crowded_gap, crowded_max_px : keyword-only
     if plat is not None and len(r):
         # Step 3b; a pixel whose new column rounds outside the silhouette is dropped, as
         # link_edges drops it.
-        c, keep = _plateau_fit(sm, D, ins, r, c, p, st, np.ones(len(r), np.bool_), per, plat,
+        reach = _duty_of(duty, r, c, p, st, per) * per
+        c, keep = _plateau_fit(sm, D, ins, r, c, p, st, np.ones(len(r), np.bool_), reach, plat,
                                subpixel == "gaussian")
         keep &= ins[r, np.clip(np.rint(c).astype(np.int64), 0, W - 1)] > 0
         r, c, p, st = _row_major(r[keep], c[keep], p[keep], st[keep])
-    vl = _link(r, c, p, st.astype(np.float64), ins, band, H, link_px, start_link_px,
+    st = st.astype(np.float64)
+    if (pat is not None or crowd[1] > 0) and duty is None:
+        duty = _duty_of(None, r, c, p, st, per)
+    vl = _link(r, c, p, st, ins, band, H, link_px, start_link_px,
                max_slope, max_gap_rows, band_gap_rows, max_strength_ratio, min_length_px,
-               split=sp, weak=weak, pattern=pat)
-    return drop_crowded(vl, max_gap_px=crowd[0], max_length_px=crowd[1])
+               split=sp, weak=weak, pattern=None if pat is None else pat + (duty,))
+    return drop_crowded(vl, max_gap_px=crowd[0], max_length_px=crowd[1],
+                        stripe_duty=DEFAULT_DUTY if duty is None else duty)
 
 
 # ----------------------------------------------------------------------------------------------
 # Crowded short segments (phase jumps of the pattern at occluding contours)
 # ----------------------------------------------------------------------------------------------
 
-def crowding_px(vlines: VLines) -> np.ndarray:
+def crowding_px(vlines: VLines, *, stripe_duty: float = DEFAULT_DUTY) -> np.ndarray:
     """Median, over each segment's pixels, of the column distance to the nearest pixel of
-    another segment in the same row, on either side (inf for a segment alone in its rows).
+    another segment in the same row, on either side (inf for a segment alone in its rows),
+    each distance scaled to what it would be between stripes of equal width
+    (:func:`_gap_scale`: across a bright stripe, +1 then −1, by 0.5 / ``stripe_duty``, across
+    a dark one by 0.5 / (1 − ``stripe_duty``); at 0.5, the default, the distances as they are).
 
-    Inside the stripe pattern the nearest edge is about half a period away (closer on a
-    surface slanted to the camera, but then on both sides alike). Where an occluding contour
+    Inside the stripe pattern the nearest edge is about a stripe's width away — half a period,
+    so scaled — (closer on a surface slanted to the camera, but then on both sides alike). Where an occluding contour
     cuts the pattern, its phase jumps: the contour is a vertical edge too, and the runs of
     stripe and gap next to it are cut short, so that an edge lies much closer to the contour
     than the pattern's spacing. The figure is the same in the mirror image.
@@ -1722,12 +1896,15 @@ def crowding_px(vlines: VLines) -> np.ndarray:
     Parameters
     ----------
     vlines : VLines
+    stripe_duty : float, keyword-only
+        Bright share of the stripe period (default 0.5).
 
     Returns
     -------
     ndarray (S,) float64
         Pixels.
     """
+    duty = _check_duty(stripe_duty)
     S = vlines.n_segments
     if S == 0:
         return np.zeros(0)
@@ -1735,7 +1912,11 @@ def crowding_px(vlines: VLines) -> np.ndarray:
     c = np.asarray(vlines.col_px, np.float64)
     o = np.lexsort((c, r))
     rs, cs = r[o], c[o]
-    gap = np.where(rs[1:] == rs[:-1], np.diff(cs), np.inf)
+    d = np.diff(cs)
+    if duty != 0.5:
+        ps = np.asarray(vlines.polarity, np.int8)[vlines.segment_of_pixel][o]
+        d = d * _gap_scale(ps[:-1], ps[1:], duty)
+    gap = np.where(rs[1:] == rs[:-1], d, np.inf)
     near = np.empty(len(r))
     near[o] = np.minimum(np.r_[np.inf, gap], np.r_[gap, np.inf])
     seg = vlines.segment_of_pixel
@@ -1759,13 +1940,16 @@ def _crowded_args(crowded_gap, crowded_max_px, period_px, height_px) -> tuple[fl
     return g * float(period_px), int(crowded_max_px)
 
 
-def drop_crowded(vlines: VLines, *, max_gap_px: float, max_length_px: int) -> VLines:
-    """The segments less ``max_length_px`` rows long whose :func:`crowding_px` is below
-    ``max_gap_px`` removed (see :func:`detect_vlines`, ``crowded_gap``)."""
+def drop_crowded(vlines: VLines, *, max_gap_px: float, max_length_px: int,
+                 stripe_duty: float = DEFAULT_DUTY) -> VLines:
+    """The segments less ``max_length_px`` rows long whose :func:`crowding_px` (with
+    ``stripe_duty``, default 0.5) is below ``max_gap_px`` removed (see :func:`detect_vlines`,
+    ``crowded_gap``)."""
     S = vlines.n_segments
     if S == 0 or max_length_px <= 0:
         return vlines
-    drop = (vlines.length < int(max_length_px)) & (crowding_px(vlines) < float(max_gap_px))
+    drop = (vlines.length < int(max_length_px)) & \
+        (crowding_px(vlines, stripe_duty=stripe_duty) < float(max_gap_px))
     if not drop.any():
         return vlines
     keep = ~drop
