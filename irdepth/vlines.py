@@ -1556,7 +1556,10 @@ def _check_duty(stripe_duty) -> float | None:
     """A given bright share checked (None: to be measured)."""
     if stripe_duty is None:
         return None
-    v = float(stripe_duty)
+    try:
+        v = float(stripe_duty)
+    except (TypeError, ValueError):
+        v = float("nan")
     if not (math.isfinite(v) and 0.05 <= v <= 0.95):
         raise InputError(f"stripe_duty must be a number in [0.05, 0.95] or None, "
                          f"got {stripe_duty!r}")

@@ -302,3 +302,76 @@ def test_vline_bad_plateau_parameters_are_refused_by_message(kw, match):
         detect_vlines(img, **kw)
     with pytest.raises(InputError, match=match):
         edge_pixels(img, **kw)
+
+
+# ----------------------------------------------------------------------------------------------
+# A screen whose bright stripes are narrow (bright share 0.25 of the period)
+# ----------------------------------------------------------------------------------------------
+
+DUTY_TOL = dict(
+    duty=0.01,        # measured bright share vs the screen's 0.25
+    recall=0.87,      # V recall of the foreground edge pixels within 0.5 px (measured 0.895;
+                      # 640×480, 2 s: 0.941)
+    recall_as_if_equal=0.4,   # … with the widths taken as equal, the former rule (0.263)
+    error_px=0.1,     # median |column − true column| of the matched (measured 0.089)
+)
+
+
+@pytest.fixture(scope="module")
+def narrow(tmp_path_factory):
+    from irdepth.sim.render import SimParams
+    path = tmp_path_factory.mktemp("vl") / "duty25"
+    simulate(path, scene="objects", n_frames=8, rig=default_rig(W, H), seed=5,
+             params=SimParams(stripe_duty=0.25))
+    rec = Recording(path)
+    rig = rec.rig
+    rays = rig.ir_camera.ray_grid()
+    vp = rec.gt_vplanes()
+    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
+    bg = background_model(rec.background_ir())
+    cands = [hline_candidates(f) for f in frames]
+    out = []
+    for i in range(1, rec.n_ir - 1):
+        h = locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
+                         next_response=cands[i + 1][1])
+        s = ir_silhouette(frames[i], bg, hline=h)
+        z, fg = rec.gt_ir_depth_m(i), rec.gt_ir_mask(i)
+        tv = ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"],
+                            rec.gt_extra_mask("ir_stripe_lit", i), mask=fg)
+        out.append((frames[i], s, h, tv))
+    return out
+
+
+def _recall(narrow, **kw):
+    f, t = ([], [], []), ([], [], [])
+    for i, (frame, s, h, (tr, tc, _, tp, on)) in enumerate(narrow):
+        v = detect_vlines(frame, s, hline=h, **kw)
+        off = i * (H + 1)
+        for lst, arrs in ((f, (v.row + off, v.col_px, v.polarity[v.segment_of_pixel])),
+                          (t, (tr[on] + off, tc[on], tp[on]))):
+            for a, b in zip(lst, arrs):
+                a.append(b)
+    return ev.vline_metrics(*[np.concatenate(x) for x in f], *[np.concatenate(x) for x in t])
+
+
+def test_vline_recall_on_a_screen_of_narrow_bright_stripes(narrow):
+    from irdepth.vlines import stripe_duty
+    for frame, s, h, _ in narrow[::3]:
+        r, c, p, st = edge_pixels(frame, silhouette=s)
+        k = s[r, np.clip(np.rint(c).astype(int), 0, W - 1)]
+        assert abs(stripe_duty(r[k], c[k], p[k], st[k]) - 0.25) <= DUTY_TOL["duty"]
+    m = _recall(narrow)
+    assert m["n_true"] > 2500
+    assert m["recall"] >= DUTY_TOL["recall"], m
+    assert m["median_error_px"] <= DUTY_TOL["error_px"], m
+    # The pattern test and the crowded filter with stripes of equal width (the former rule)
+    # lose most of them.
+    assert _recall(narrow, stripe_duty=0.5)["recall"] <= DUTY_TOL["recall_as_if_equal"]
+
+
+@pytest.mark.parametrize("duty", [0.0, 1.0, 0.99, float("nan"), "a"])
+def test_vline_bad_stripe_duty_is_refused_by_message(duty):
+    img = np.zeros((20, 40), np.uint8)
+    img[:, 10:18] = 200
+    with pytest.raises(InputError, match="stripe_duty must be a number in"):
+        detect_vlines(img, stripe_duty=duty)
