@@ -129,6 +129,25 @@ filters with the same compiled kernels — the two paths give the same segments)
     (``crowded_gap``, ``crowded_max_px`` of :func:`link_edges`). The pattern-support filter
     (``min_pattern_support``) runs between steps 9 and 10.
 
+**Stripe widths.** A third party's screen need not have bright and dark stripes of equal
+width. The pattern test (its spacing to a neighbour of the other polarity), the
+crowded-segment filter (the spacing it calls crowded) and the plateau's reach (step 3b) use
+the bright stripe's width, ``stripe_duty`` · period, across a bright stripe (a +1 edge, then
+a −1 one) and the dark one's, (1 − ``stripe_duty``) · period, across a dark stripe;
+``stripe_duty`` is measured in each frame from its edge pixels (:func:`stripe_duty`: the
+bright share of the spacings of alternating triples, which the surface's slant does not
+change), 0.5 where a frame holds too few triples. With half a period for both (the former
+rule), the objects (2 s, 640×480, ``bench/bench_features.py --rec``) kept a V recall of
+0.245 at a bright share of 0.25 (4 px bright stripes of 16) and 0.341 at 0.75: the pattern
+test dropped most segments (0.32 → 0.95 of the recall without it, every 4th frame) and the
+crowded filter, which called every short segment next to a 4 px stripe crowded, most of the
+rest (→ 0.97). Measured with the widths: 0.941 (0.25), 0.945 (0.75), 0.940 (0.35; 0.915
+before), 0.9425 at 0.5 (0.9424 before); end to end (``irdepth reconstruct`` +
+``evaluate_sequence``, dense p90 / identified): 0.25 150 → 25 mm / 0.74 → 0.94, 0.75 114 →
+19 mm / 0.67 → 0.92, 0.35 19.1 → 16.9 mm, equal stripes unchanged (objects 13.0 mm, walk
+16.9 mm, walk with Sx < 0 27.1 → 26.1 mm). The envelopes (a closing and an opening by one
+period) and the strength window (one period) hold for any width below a period.
+
 Measured on the simulator (``bench/bench_features.py``, 30 frames, 640×480; as linked → after
 steps 7–9): the pixels that segments following a true edge for most of their length get wrong
 ("mixed" in the benchmark) 13.6 % → 8.4 % of all segment pixels (walk; 14.0 % → 8.6 % with the
