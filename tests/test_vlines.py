@@ -375,3 +375,31 @@ def test_vline_bad_stripe_duty_is_refused_by_message(duty):
     img[:, 10:18] = 200
     with pytest.raises(InputError, match="stripe_duty must be a number in"):
         detect_vlines(img, stripe_duty=duty)
+
+
+@pytest.mark.parametrize("duty", [0.25, 0.75])
+def test_vline_pattern_of_unequal_stripes_is_kept_and_its_duty_measured_mirror_symmetric(duty):
+    """Rows of a 16 px pattern whose bright stripes are 4 (12) px wide, blurred edges at known
+    columns: the measured bright share is the screen's, every edge is kept, and the mirror
+    gives the mirrored columns; with the widths taken as equal the pattern test drops them."""
+    from irdepth.vlines import pattern_support, stripe_duty
+    width, period, x0 = 128, 16.0, 10.3
+    x = np.arange(width)[None, :]
+    step = lambda c0: 0.5 * (1 + erf((x - c0) / (1.0 * math.sqrt(2))))
+    edges = []
+    for k in range(7):
+        edges += [x0 + k * period, x0 + k * period + duty * period]   # +1, then −1
+    img = 30.0 + sum((-1) ** k * 160 * step(c) for k, c in enumerate(edges))
+    img = np.repeat(img, 40, axis=0).astype(np.float32)
+    r, c, p, st = edge_pixels(img)
+    assert abs(stripe_duty(r, c, p, st) - duty) <= 0.005
+    v = detect_vlines(img)
+    assert v.n_segments == len(edges)
+    med = np.array([np.median(v.segment(s)[1]) for s in range(v.n_segments)])
+    np.testing.assert_allclose(med[2:-2], edges[2:-2], atol=0.05)
+    np.testing.assert_allclose(med, edges, atol=0.25)   # the envelopes end with the pattern
+    assert np.all(pattern_support(v) == 1.0)
+    vm = detect_vlines(img[:, ::-1].copy())
+    medm = np.array([np.median(vm.segment(s)[1]) for s in range(vm.n_segments)])
+    np.testing.assert_allclose(np.sort((width - 1) - medm), med, atol=1e-6)
+    assert detect_vlines(img, stripe_duty=0.5).n_segments == 0
