@@ -42,7 +42,7 @@ from irdepth.silhouette import CLOSE_PX, THRESHOLD as SIL_THRESHOLD
 from irdepth.silhouette import (background_model, background_noise_dn, ir_silhouette,
                                 sequence_offset_dn, stripe_period_px)
 from irdepth.vis_silhouette import adapt_to_sequence, vis_background, vis_silhouette
-from irdepth.vlines import EDGE_THRESHOLD, STRENGTH_WINDOW_PX, detect_vlines
+from irdepth.vlines import EDGE_THRESHOLD, STRENGTH_WINDOW_PX, detect_vlines, frame_stripe_duty
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,9 @@ class ReconstructConfig:
     DN (H-line, IR silhouette, V-line edges) with the camera's noise where it is above
     ``noise_ref_dn`` (never below their defaults), and the sizes tied to the stripe period
     (the silhouette's closing across dark stripes, the V-lines' strength window) with the
-    period (:func:`irdepth.silhouette.background_noise_dn`, :func:`~irdepth.silhouette.stripe_period_px`)."""
+    period (:func:`irdepth.silhouette.background_noise_dn`, :func:`~irdepth.silhouette.stripe_period_px`),
+    and the V-lines' stripe widths with the bright share of the period
+    (:func:`irdepth.vlines.frame_stripe_duty`)."""
     read_ahead: int = 2
     """IR frames whose features a second thread computes ahead of identification (0: one
     thread)."""
@@ -436,12 +438,15 @@ def _background_band(bg_frames, band_height_px: float, *, min_frames: int = 3,
 
 def _capture_tuning(bg_frames, bg_ir: np.ndarray, config: ReconstructConfig) -> dict:
     """Detector settings scaled to the capture (see ``ReconstructConfig.adapt``); the defaults
-    where switched off or where the background frames do not tell (``noise_dn`` and
-    ``stripe_period_px`` are then None)."""
-    noise = period = float("nan")
+    where switched off or where the background frames do not tell (``noise_dn``,
+    ``stripe_period_px`` and ``stripe_duty``, the bright share of the period that
+    :func:`irdepth.vlines.detect_vlines` then measures in each frame, are then None)."""
+    noise = period = duty = float("nan")
     if config.adapt:
         noise = background_noise_dn(bg_frames)
         period = stripe_period_px(bg_ir)
+        if np.isfinite(period):   # the bright share of the period (the screen's stripe widths)
+            duty = frame_stripe_duty(bg_ir, period_px=period)
     scale = max(1.0, noise / config.noise_ref_dn) if np.isfinite(noise) and config.noise_ref_dn > 0 else 1.0
     close = CLOSE_PX
     window = STRENGTH_WINDOW_PX
@@ -450,7 +455,8 @@ def _capture_tuning(bg_frames, bg_ir: np.ndarray, config: ReconstructConfig) -> 
         close += 1 - close % 2
         window = int(round(period))
     return dict(noise_dn=noise if np.isfinite(noise) else None,
-                stripe_period_px=period if np.isfinite(period) else None, threshold_scale=scale,
+                stripe_period_px=period if np.isfinite(period) else None,
+                stripe_duty=duty if np.isfinite(duty) else None, threshold_scale=scale,
                 hline_threshold=HLINE_THRESHOLD * scale, sil_threshold=SIL_THRESHOLD * scale,
                 edge_threshold=EDGE_THRESHOLD * scale, close_px=close, strength_window_px=window)
 
@@ -696,7 +702,8 @@ def reconstruct(rec: Recording, out: OutputWriter, *, config: ReconstructConfig 
         with timer("vlines"):
             vl = detect_vlines(frame, sil, hline=hl, band_height_px=laser_h,
                                threshold=tune["edge_threshold"],
-                               strength_window_px=tune["strength_window_px"])
+                               strength_window_px=tune["strength_window_px"],
+                               stripe_duty=tune["stripe_duty"])
         return j, hl, vl, sil
 
     silhouettes: dict[int, np.ndarray] = {}

@@ -136,7 +136,9 @@ the bright stripe's width, ``stripe_duty`` · period, across a bright stripe (a 
 a −1 one) and the dark one's, (1 − ``stripe_duty``) · period, across a dark stripe;
 ``stripe_duty`` is measured in each frame from its edge pixels (:func:`stripe_duty`: the
 bright share of the spacings of alternating triples, which the surface's slant does not
-change), 0.5 where a frame holds too few triples. With half a period for both (the former
+change), 0.5 where a frame holds too few triples (a small subject: the 320×240 ``walk``);
+``irdepth.pipeline`` measures it once on the background frame (:func:`frame_stripe_duty`,
+within 0.01 of the simulator's screens) and passes it. With half a period for both (the former
 rule), the objects (2 s, 640×480, ``bench/bench_features.py --rec``) kept a V recall of
 0.245 at a bright share of 0.25 (4 px bright stripes of 16) and 0.341 at 0.75: the pattern
 test dropped most segments (0.32 → 0.95 of the recall without it, every 4th frame) and the
@@ -207,7 +209,7 @@ from irdepth.hline import HEIGHT_PX, band_gap_px, band_mask, check_mask, to_floa
 from irdepth.types import HLine, VLines
 
 __all__ = ["edge_pixels", "stripe_envelopes", "link_edges", "detect_vlines", "pattern_support",
-           "stripe_duty",
+           "stripe_duty", "frame_stripe_duty",
            "SUBPIXEL_METHODS", "ENVELOPE_GUARD_RULES"]
 
 _ROWS_121 = np.array([[0.25], [0.5], [0.25]], np.float32)
@@ -1549,6 +1551,46 @@ def stripe_duty(rows, cols_px, polarity, strength=None, *, period_px: float = ST
     o = np.lexsort((c, r))
     return _measure_duty(r[o], c[o], p[o], None if st is None else st[o], per,
                          float(min_ratio), int(min_triples))
+
+
+def frame_stripe_duty(frame, silhouette=None, *, period_px: float = STRENGTH_WINDOW_PX,
+                      threshold: float = EDGE_THRESHOLD) -> float:
+    """Bright share of the stripe period of one frame: :func:`stripe_duty` of its edge pixels
+    (:func:`edge_pixels` without the plateau fit) inside ``silhouette``.
+
+    Meant for the background frame (the empty scene: a wall and a floor that hold the whole
+    pattern), once per capture: a small subject's frame may hold too few triples (320×240
+    ``walk``: 60–100, below the 150 that :func:`stripe_duty` asks for, and there
+    :func:`detect_vlines` falls back to 0.5). The simulator's backgrounds (320×240, 640×480)
+    give the screen's share within 0.01.
+
+    Parameters
+    ----------
+    frame : ndarray (H, W), uint8, uint16 or float
+    silhouette : ndarray (H, W) bool, optional
+        Where to look; None: the whole frame.
+    period_px : float, keyword-only
+        Stripe period, pixels (default 16).
+    threshold : float, keyword-only
+        Least edge strength, DN per pixel (default 3).
+
+    Returns
+    -------
+    float
+        In 0.05–0.95; NaN where the frame holds too few triples.
+
+    Raises
+    ------
+    InputError
+        A bad frame, a silhouette of another size, bad parameters.
+    """
+    r, c, p, st = edge_pixels(frame, silhouette=silhouette, period_px=period_px,
+                              threshold=threshold, plateau_fit=False)
+    if silhouette is not None and len(r):
+        m = check_mask(silhouette, "silhouette", np.shape(frame)[:2])
+        k = m[r, np.clip(np.rint(c).astype(np.int64), 0, m.shape[1] - 1)]
+        r, c, p, st = r[k], c[k], p[k], st[k]
+    return stripe_duty(r, c, p, st, period_px=period_px)
 
 
 def _measure_duty(r, c, p, st, period_px, min_ratio=DUTY_MIN_RATIO,

@@ -339,12 +339,12 @@ def narrow(tmp_path_factory):
         tv = ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"],
                             rec.gt_extra_mask("ir_stripe_lit", i), mask=fg)
         out.append((frames[i], s, h, tv))
-    return out
+    return out, bg
 
 
 def _recall(narrow, **kw):
     f, t = ([], [], []), ([], [], [])
-    for i, (frame, s, h, (tr, tc, _, tp, on)) in enumerate(narrow):
+    for i, (frame, s, h, (tr, tc, _, tp, on)) in enumerate(narrow[0]):
         v = detect_vlines(frame, s, hline=h, **kw)
         off = i * (H + 1)
         for lst, arrs in ((f, (v.row + off, v.col_px, v.polarity[v.segment_of_pixel])),
@@ -355,8 +355,10 @@ def _recall(narrow, **kw):
 
 
 def test_vline_recall_on_a_screen_of_narrow_bright_stripes(narrow):
-    from irdepth.vlines import stripe_duty
-    for frame, s, h, _ in narrow[::3]:
+    from irdepth.vlines import frame_stripe_duty, stripe_duty
+    # The background frame (as the pipeline measures it, once per capture) and the frames.
+    assert abs(frame_stripe_duty(narrow[1]) - 0.25) <= DUTY_TOL["duty"]
+    for frame, s, h, _ in narrow[0][::3]:
         r, c, p, st = edge_pixels(frame, silhouette=s)
         k = s[r, np.clip(np.rint(c).astype(int), 0, W - 1)]
         assert abs(stripe_duty(r[k], c[k], p[k], st[k]) - 0.25) <= DUTY_TOL["duty"]
