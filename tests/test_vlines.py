@@ -302,3 +302,106 @@ def test_vline_bad_plateau_parameters_are_refused_by_message(kw, match):
         detect_vlines(img, **kw)
     with pytest.raises(InputError, match=match):
         edge_pixels(img, **kw)
+
+
+# ----------------------------------------------------------------------------------------------
+# A screen whose bright stripes are narrow (bright share 0.25 of the period)
+# ----------------------------------------------------------------------------------------------
+
+DUTY_TOL = dict(
+    duty=0.01,        # measured bright share vs the screen's 0.25
+    recall=0.87,      # V recall of the foreground edge pixels within 0.5 px (measured 0.895;
+                      # 640×480, 2 s: 0.941)
+    recall_as_if_equal=0.4,   # … with the widths taken as equal, the former rule (0.263)
+    error_px=0.1,     # median |column − true column| of the matched (measured 0.089)
+)
+
+
+@pytest.fixture(scope="module")
+def narrow(tmp_path_factory):
+    from irdepth.sim.render import SimParams
+    path = tmp_path_factory.mktemp("vl") / "duty25"
+    simulate(path, scene="objects", n_frames=8, rig=default_rig(W, H), seed=5,
+             params=SimParams(stripe_duty=0.25))
+    rec = Recording(path)
+    rig = rec.rig
+    rays = rig.ir_camera.ray_grid()
+    vp = rec.gt_vplanes()
+    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
+    bg = background_model(rec.background_ir())
+    cands = [hline_candidates(f) for f in frames]
+    out = []
+    for i in range(1, rec.n_ir - 1):
+        h = locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
+                         next_response=cands[i + 1][1])
+        s = ir_silhouette(frames[i], bg, hline=h)
+        z, fg = rec.gt_ir_depth_m(i), rec.gt_ir_mask(i)
+        tv = ev.true_vedges(z, rays, rig.sx_m, vp["alpha"], vp["polarity"],
+                            rec.gt_extra_mask("ir_stripe_lit", i), mask=fg)
+        out.append((frames[i], s, h, tv))
+    return out, bg
+
+
+def _recall(narrow, **kw):
+    f, t = ([], [], []), ([], [], [])
+    for i, (frame, s, h, (tr, tc, _, tp, on)) in enumerate(narrow[0]):
+        v = detect_vlines(frame, s, hline=h, **kw)
+        off = i * (H + 1)
+        for lst, arrs in ((f, (v.row + off, v.col_px, v.polarity[v.segment_of_pixel])),
+                          (t, (tr[on] + off, tc[on], tp[on]))):
+            for a, b in zip(lst, arrs):
+                a.append(b)
+    return ev.vline_metrics(*[np.concatenate(x) for x in f], *[np.concatenate(x) for x in t])
+
+
+def test_vline_recall_on_a_screen_of_narrow_bright_stripes(narrow):
+    from irdepth.vlines import frame_stripe_duty, stripe_duty
+    # The background frame (as the pipeline measures it, once per capture) and the frames.
+    assert abs(frame_stripe_duty(narrow[1]) - 0.25) <= DUTY_TOL["duty"]
+    for frame, s, h, _ in narrow[0][::3]:
+        r, c, p, st = edge_pixels(frame, silhouette=s)
+        k = s[r, np.clip(np.rint(c).astype(int), 0, W - 1)]
+        assert abs(stripe_duty(r[k], c[k], p[k], st[k]) - 0.25) <= DUTY_TOL["duty"]
+    m = _recall(narrow)
+    assert m["n_true"] > 2500
+    assert m["recall"] >= DUTY_TOL["recall"], m
+    assert m["median_error_px"] <= DUTY_TOL["error_px"], m
+    # The pattern test and the crowded filter with stripes of equal width (the former rule)
+    # lose most of them.
+    assert _recall(narrow, stripe_duty=0.5)["recall"] <= DUTY_TOL["recall_as_if_equal"]
+
+
+@pytest.mark.parametrize("duty", [0.0, 1.0, 0.99, float("nan"), "a"])
+def test_vline_bad_stripe_duty_is_refused_by_message(duty):
+    img = np.zeros((20, 40), np.uint8)
+    img[:, 10:18] = 200
+    with pytest.raises(InputError, match="stripe_duty must be a number in"):
+        detect_vlines(img, stripe_duty=duty)
+
+
+@pytest.mark.parametrize("duty", [0.25, 0.75])
+def test_vline_pattern_of_unequal_stripes_is_kept_and_its_duty_measured_mirror_symmetric(duty):
+    """Rows of a 16 px pattern whose bright stripes are 4 (12) px wide, blurred edges at known
+    columns: the measured bright share is the screen's, every edge is kept, and the mirror
+    gives the mirrored columns; with the widths taken as equal the pattern test drops them."""
+    from irdepth.vlines import pattern_support, stripe_duty
+    width, period, x0 = 128, 16.0, 10.3
+    x = np.arange(width)[None, :]
+    step = lambda c0: 0.5 * (1 + erf((x - c0) / (1.0 * math.sqrt(2))))
+    edges = []
+    for k in range(7):
+        edges += [x0 + k * period, x0 + k * period + duty * period]   # +1, then −1
+    img = 30.0 + sum((-1) ** k * 160 * step(c) for k, c in enumerate(edges))
+    img = np.repeat(img, 40, axis=0).astype(np.float32)
+    r, c, p, st = edge_pixels(img)
+    assert abs(stripe_duty(r, c, p, st) - duty) <= 0.005
+    v = detect_vlines(img)
+    assert v.n_segments == len(edges)
+    med = np.array([np.median(v.segment(s)[1]) for s in range(v.n_segments)])
+    np.testing.assert_allclose(med[2:-2], edges[2:-2], atol=0.05)
+    np.testing.assert_allclose(med, edges, atol=0.25)   # the envelopes end with the pattern
+    assert np.all(pattern_support(v) == 1.0)
+    vm = detect_vlines(img[:, ::-1].copy())
+    medm = np.array([np.median(vm.segment(s)[1]) for s in range(vm.n_segments)])
+    np.testing.assert_allclose(np.sort((width - 1) - medm), med, atol=1e-6)
+    assert detect_vlines(img, stripe_duty=0.5).n_segments == 0
