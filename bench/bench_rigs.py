@@ -114,6 +114,7 @@ RIG_EDITS = {
     "every_1": _edit("timing", vis_every=1),
     "every_4": _edit("timing", vis_every=4, vis_offset=3),
     "vis_late": _edit("timing", vis_every=1, vis_offset=2),  # the VIS camera started 2 frames late
+    "ir_60": _edit("timing", ir_fps_hz=60.0, vis_every=6),   # a 60 Hz IR camera, VIS at 10 Hz
     "strip_tilt": _strip_tilt,
 }
 """Edits of the default rig the simulator renders with (``Variant.rig``)."""
