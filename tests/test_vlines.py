@@ -43,17 +43,20 @@ TOL = dict(
 )
 
 
+def _loaded(path):
+    """A simulated recording with what the V-line tests use: rig, ray grid, true V-planes, its
+    frames, the background model and every frame's H-line candidates."""
+    rec = Recording(path)
+    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
+    return (rec, rec.rig, rec.rig.ir_camera.ray_grid(), rec.gt_vplanes(), frames,
+            background_model(rec.background_ir()), [hline_candidates(f) for f in frames])
+
+
 @pytest.fixture(scope="module")
 def walk(tmp_path_factory):
     path = tmp_path_factory.mktemp("vl") / "walk"
     simulate(path, scene="walk", n_frames=12, rig=default_rig(W, H), seed=3)
-    rec = Recording(path)
-    rig = rec.rig
-    rays = rig.ir_camera.ray_grid()
-    vp = rec.gt_vplanes()
-    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
-    bg = background_model(rec.background_ir())
-    cands = [hline_candidates(f) for f in frames]
+    rec, rig, rays, vp, frames, bg, cands = _loaded(path)
     n = rec.n_ir
     out = dict(frames=frames, sil=[], hline=[], fg=[], tv=[],
                vl={"all": [], "any": [], "plateau": []})
@@ -323,13 +326,7 @@ def narrow(tmp_path_factory):
     path = tmp_path_factory.mktemp("vl") / "duty25"
     simulate(path, scene="objects", n_frames=8, rig=default_rig(W, H), seed=5,
              params=SimParams(stripe_duty=0.25))
-    rec = Recording(path)
-    rig = rec.rig
-    rays = rig.ir_camera.ray_grid()
-    vp = rec.gt_vplanes()
-    frames = [rec.ir_frame(i) for i in range(rec.n_ir)]
-    bg = background_model(rec.background_ir())
-    cands = [hline_candidates(f) for f in frames]
+    rec, rig, rays, vp, frames, bg, cands = _loaded(path)
     out = []
     for i in range(1, rec.n_ir - 1):
         h = locate_hline(cands[i][1], cands[i][0], prev_response=cands[i - 1][1],
