@@ -142,8 +142,9 @@ class IdentifyConfig:
     for the first frames (it needs about one and a half sweep periods of measured β). None: two
     sweep periods, 2 ceil(ir_fps / sweep_hz), with the default lag, and no wait with an explicit
     ``lag_frames`` (a latency asked for; with lag 1 a wait also raised the walk's gross fraction
-    1.7 → 2.9 %: the frames held back were solved once, in one window, instead of once per
-    push); 0: never wait. Ignored when causal or without ``sweep_prediction``; bounded, so
+    1.7 → 2.9 %: the frames held back from frame 12 on, β predicted exactly, came out one plane
+    off for ten frames — solving on every push while waiting changed nothing, the cause is not
+    found); 0: never wait. Ignored when causal or without ``sweep_prediction``; bounded, so
     memory stays bounded. Measured end to end (640×480,
     ``irdepth reconstruct`` + ``evaluate_sequence``; 0 → default): the occlude capture
     reconstructed from IR frame 18 on, the strip hidden until frame ~48, dense p90 250 → 21 mm,
@@ -498,9 +499,6 @@ class IdentifyConfig:
             w = getattr(self, name)
             if w is not None and (isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 0):
                 fail(name, "expected a whole number of frames or None")
-        w = self.motion_causal_warmup
-        if w is not None and (isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 0):
-            fail("motion_causal_warmup", "expected a whole number of frames or None")
         for name in ("link_min_score", "link_ambiguity", "count_min_shared", "outline_min_confidence",
                      "link_cover"):
             if getattr(self, name) is not None and getattr(self, name) > 1:
