@@ -230,6 +230,8 @@ VARIANTS: dict[str, Variant] = {
     "duty_0.65": Variant(simulate=("--stripe-duty", "0.65")),
     "duty_0.25": Variant(simulate=("--stripe-duty", "0.25")),
     "duty_0.75": Variant(simulate=("--stripe-duty", "0.75")),
+    "period_12_duty_0.35": Variant(simulate=("--stripe-period", "12", "--stripe-duty", "0.35")),
+    "period_24_duty_0.25": Variant(simulate=("--stripe-period", "24", "--stripe-duty", "0.25")),
     "walk_duty_0.35": Variant(scene="walk", simulate=("--stripe-duty", "0.35")),
     "laser_5": Variant(simulate=("--laser-height", "5")),
     "laser_5_told": Variant(simulate=("--laser-height", "5"), reconstruct=("--laser-height", "5")),
