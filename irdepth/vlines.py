@@ -663,19 +663,7 @@ def _plateau_kernel(sm, dark, inside, rows, cols, pols, strength, use, reach, z,
             # The bright level: a straight line through the plateau's samples, centred on their
             # mean (not _line_fit's slope and intercept: the centred form gives a mirrored frame
             # the mirrored columns exactly, tests/test_symmetry.py).
-            mu = 0.0
-            my = 0.0
-            for q in range(m):
-                mu += us[q]
-                my += ys[q]
-            mu /= m
-            my /= m
-            suu = 0.0
-            suy = 0.0
-            for q in range(m):
-                suu += (us[q] - mu) ** 2
-                suy += (us[q] - mu) * (ys[q] - my)
-            b = suy / suu if suu > 0 else 0.0
+            mu, my, b = _centred_fit(us, ys, 0, m)
             kap = s * b / max(my + b * (col - mu) - 0.5 * (dark[r, k] + dark[r, k + 1]),
                               floor_dn)
             # The frame normalised by that level and the dark envelope, its gradient's peak.
@@ -1100,22 +1088,28 @@ def _link_kernel(rows, cols, pols, strength, row_start, inside, band, H, link_px
 # ----------------------------------------------------------------------------------------------
 
 @numba.njit(cache=True, nogil=True)
+def _centred_fit(x, y, a, b):
+    """Least-squares line through (x, y)[a:b] in centred form: (mean x, mean y, slope)."""
+    n = b - a
+    mx = 0.0
+    my = 0.0
+    for i in range(a, b):
+        mx += x[i]
+        my += y[i]
+    mx /= n
+    my /= n
+    sxx = 0.0
+    sxy = 0.0
+    for i in range(a, b):
+        sxx += (x[i] - mx) ** 2
+        sxy += (x[i] - mx) * (y[i] - my)
+    return mx, my, (sxy / sxx if sxx > 0 else 0.0)
+
+
+@numba.njit(cache=True, nogil=True)
 def _line_fit(r, c, a, b):
     """Least-squares column = slope·row + intercept over pixels a:b; (slope, intercept)."""
-    n = b - a
-    mr = 0.0
-    mc = 0.0
-    for i in range(a, b):
-        mr += r[i]
-        mc += c[i]
-    mr /= n
-    mc /= n
-    srr = 0.0
-    src = 0.0
-    for i in range(a, b):
-        srr += (r[i] - mr) ** 2
-        src += (r[i] - mr) * (c[i] - mc)
-    slope = src / srr if srr > 0 else 0.0
+    mr, mc, slope = _centred_fit(r, c, a, b)
     return slope, mc - slope * mr
 
 
